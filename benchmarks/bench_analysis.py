@@ -57,7 +57,7 @@ def _state_space_vs_polynomials(pfc: lf.PFC, n_per_order: int = 3) -> str:
     frequencies away from DC (5 to 900 Hz, both signs)."""
     freqs = np.array([-900.0, -300.0, -77.7, -25.0, -5.0, 5.0, 25.0, 77.7, 300.0, 900.0])
     z = np.exp(2j * np.pi * freqs * pfc.dt_)
-    index = lf.fourier.mode_index(48)
+    index = lf.transforms.mode_index(48)
     by_order: dict[int, list[tuple[int, int]]] = {}
     for l in index:
         for k in index:

@@ -229,7 +229,7 @@ def _speed(quick: bool) -> list[BenchResult]:
 def _alternatives(quick: bool) -> list[BenchResult]:
     import cvxpy as cp
 
-    from lqgfourier import regression as rg
+    import lqgfourier as lf
 
     rng = np.random.default_rng(0)
     n_modes, n_frames = (30, 2_000) if quick else (100, 5_000)
@@ -255,9 +255,9 @@ def _alternatives(quick: bool) -> list[BenchResult]:
     lstsq_s = median_time(lstsq, repeat=3)
     lstsq_err = np.linalg.norm(lstsq() - closed.coef_) / np.linalg.norm(closed.coef_)
 
-    ne = rg.history_normal_equations(x, lag=2, n_history=3)
+    ne = lf.eof.history_normal_equations(x, lag=2, n_history=3)
     start = time.perf_counter()
-    problem = rg.CvxpyRidge(n_modes, 3 * n_modes, n_history=3)
+    problem = lf.eof.CvxpyRidge(n_modes, 3 * n_modes, n_history=3)
     first = problem.solve(ne.gram, ne.cross, alpha=alpha)
     cvx_first_s = time.perf_counter() - start
     resolve_s = median_time(lambda: problem.solve(ne.gram, ne.cross, alpha=2 * alpha), repeat=3)

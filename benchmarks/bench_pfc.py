@@ -28,8 +28,7 @@ from _harness import BenchResult, median_time
 
 import lqgfourier as lf
 from lqgfourier import kalman
-from lqgfourier import statespace as ss
-from lqgfourier.edge import edge_transform
+from lqgfourier.transforms import edge_transform
 
 SEED = 1
 
@@ -75,7 +74,9 @@ def _fast_vs_filterpy(p: lf.PFC, n_frames: int, n_ref_modes: int) -> tuple[float
         keep = (bank.alpha[cell] != 0) | (bank.gain[cell] != 0)
         alpha = bank.alpha[cell, keep]
         # Any valid model of the mode's size: filterpy's cost depends only on the size.
-        models.append(ss.reduced_model(ss.layer_model(alpha, np.ones(alpha.size), dt=p.dt_)))
+        models.append(
+            lf.kalman.reduced_model(lf.kalman.layer_model(alpha, np.ones(alpha.size), dt=p.dt_))
+        )
     start = time.perf_counter()
     for model, cell in zip(models, cells, strict=True):
         kalman.filterpy_predict(model, y[:, cell])

@@ -19,14 +19,13 @@ import numpy as np
 from _harness import BenchResult, median_time
 
 import lqgfourier as lf
-from lqgfourier import spectra, wind
 
 
 def _coeffs(screens: lf.Screens, cells: np.ndarray) -> np.ndarray:
     n = screens.n
     return np.concatenate(
         [
-            lf.fourier.decompose(screens.phase[t : t + 2000], screens.pupil).reshape(-1, n * n)[
+            lf.transforms.decompose(screens.phase[t : t + 2000], screens.pupil).reshape(-1, n * n)[
                 :, cells
             ]
             for t in range(0, screens.n_frames, 2000)
@@ -35,17 +34,17 @@ def _coeffs(screens: lf.Screens, cells: np.ndarray) -> np.ndarray:
 
 
 def _modes(n: int, cells: np.ndarray) -> list[tuple[int, int]]:
-    kk, ll = lf.fourier.mode_grid(n)
+    kk, ll = lf.transforms.mode_grid(n)
     return list(zip(kk.ravel()[cells].tolist(), ll.ravel()[cells].tolist(), strict=True))
 
 
 def _accuracy(profile: str, n_frames: int) -> list[BenchResult]:
     screens = lf.atmosphere.simulate(profile, n_frames=n_frames, seed=1, progress=False)
     n = screens.n
-    half = np.flatnonzero(lf.fourier.hermitian_half(n).ravel())
-    psd = spectra.mode_psd(_coeffs(screens, half), dt=screens.dt)
-    fit = spectra.fit_peaks(psd, modes=_modes(n, half))
-    layers = wind.identify_layers(fit, diameter=screens.diameter, n=n)
+    half = np.flatnonzero(lf.transforms.hermitian_half(n).ravel())
+    psd = lf.pfc.mode_psd(_coeffs(screens, half), dt=screens.dt)
+    fit = lf.pfc.fit_peaks(psd, modes=_modes(n, half))
+    layers = lf.pfc.identify_layers(fit, diameter=screens.diameter, n=n)
     truth = lf.atmosphere.profile(profile, seed=1)
     errors = []
     for t in truth:
@@ -67,9 +66,9 @@ def _accuracy(profile: str, n_frames: int) -> list[BenchResult]:
                 else detail,
             )
         )
-        full = spectra.mirror_peaks(fit, n)
-        (row,) = wind.peak_identification(full, truth, diameter=screens.diameter).rows
-        (strong,) = wind.peak_identification(
+        full = lf.pfc.mirror_peaks(fit, n)
+        (row,) = lf.pfc.peak_identification(full, truth, diameter=screens.diameter).rows
+        (strong,) = lf.pfc.peak_identification(
             full, truth, diameter=screens.diameter, criterion="strongest"
         ).rows
         study = {"single-7": 1909, "single-14": 1989}[profile]
@@ -107,16 +106,16 @@ def collect(quick: bool) -> list[BenchResult]:
     repeat = 1 if quick else 3
     screens = lf.atmosphere.simulate("single-14", n_frames=n_frames, seed=1, progress=False)
     n = screens.n
-    half = np.flatnonzero(lf.fourier.hermitian_half(n).ravel())
+    half = np.flatnonzero(lf.transforms.hermitian_half(n).ravel())
     every = np.arange(n * n)
     results = []
     for name, cells in [("Hermitian half", half), ("all modes", every)]:
         coeffs = _coeffs(screens, cells)
         modes = _modes(n, cells)
-        psd_s = median_time(lambda c=coeffs: spectra.mode_psd(c, dt=screens.dt), repeat=repeat)
-        psd = spectra.mode_psd(coeffs, dt=screens.dt)
-        fit_s = median_time(lambda p=psd, m=modes: spectra.fit_peaks(p, modes=m), repeat=repeat)
-        fit = spectra.fit_peaks(psd, modes=modes)
+        psd_s = median_time(lambda c=coeffs: lf.pfc.mode_psd(c, dt=screens.dt), repeat=repeat)
+        psd = lf.pfc.mode_psd(coeffs, dt=screens.dt)
+        fit_s = median_time(lambda p=psd, m=modes: lf.pfc.fit_peaks(p, modes=m), repeat=repeat)
+        fit = lf.pfc.fit_peaks(psd, modes=modes)
         detail = f"{cells.size} modes, {n_frames} frames, nperseg 1024, median of {repeat}"
         results.append(BenchResult(f"Welch PSDs, {name}", psd_s, "s", detail=detail))
         results.append(
@@ -130,7 +129,7 @@ def collect(quick: bool) -> list[BenchResult]:
         )
         if cells is half:
             polish_s = median_time(
-                lambda p=psd, m=modes: spectra.fit_peaks(p, modes=m, refine="curve_fit"),
+                lambda p=psd, m=modes: lf.pfc.fit_peaks(p, modes=m, refine="curve_fit"),
                 repeat=repeat,
             )
             results.append(
@@ -142,7 +141,7 @@ def collect(quick: bool) -> list[BenchResult]:
                 )
             )
             clock = time.perf_counter()
-            wind.identify_layers(fit, diameter=screens.diameter, n=n)
+            lf.pfc.identify_layers(fit, diameter=screens.diameter, n=n)
             results.append(
                 BenchResult(
                     "wind identification (Hough vote + refinement), Hermitian half",

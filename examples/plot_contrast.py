@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
-from lqgfourier.report_figures import plot_contrast_curves
+from lqgfourier.plotting import plot_contrast_curves
 
 screens = lf.atmosphere.simulate("single-14", n_frames=6000, seed=1, progress=False)
 train, test = screens.split(4000)

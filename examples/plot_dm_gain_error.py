@@ -23,7 +23,7 @@ import lqgfourier as lf
 from lqgfourier import plotting
 
 screens = lf.atmosphere.simulate("single-14", n_frames=12_000, seed=1, progress=False)
-coefficient = lf.fourier.fourier_modes(screens, [(-19, -15)])
+coefficient = lf.transforms.fourier_modes(screens, [(-19, -15)])
 train, test = coefficient[:10_000], coefficient[10_000:]
 
 predictors = {

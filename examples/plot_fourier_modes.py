@@ -19,7 +19,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
-from lqgfourier import fourier, spectra
 
 screens = lf.atmosphere.simulate("single-14", n_frames=6000, seed=1, progress=False)
 n, pupil = screens.n, screens.pupil
@@ -35,14 +34,14 @@ print(f"wind (vx, vy) = ({layer.vx}, {layer.vy}) m/s")
 # :func:`lqgfourier.fourier.hermitian_half` (right) carry everything: PFC fits only those
 # and gives each partner the conjugate model.
 
-coeffs = fourier.decompose(screens.phase[:2000], pupil)  # (2000, 48, 48) complex, nm
-kk, ll = fourier.mode_grid(n)  # k and l of every cell of the FFT layout
+coeffs = lf.transforms.decompose(screens.phase[:2000], pupil)  # (2000, 48, 48) complex, nm
+kk, ll = lf.transforms.mode_grid(n)  # k and l of every cell of the FFT layout
 partner = coeffs[:, (-ll) % n, (-kk) % n]  # the coefficient of (-k, -l) in each cell
 print(
     f"max |c[-k, -l] - conj(c[k, l])| / max |c| = "
     f"{np.abs(partner - coeffs.conj()).max() / np.abs(coeffs).max():.1e}"
 )
-half = fourier.hermitian_half(n)
+half = lf.transforms.hermitian_half(n)
 print(f"Hermitian half: {int(half.sum())} of {n * n} modes")
 
 power = np.fft.fftshift(np.mean(np.abs(coeffs) ** 2, axis=0))
@@ -69,9 +68,9 @@ mode = (3, -2)
 y, x = np.indices((n, n))
 shape = np.exp(2j * np.pi * (mode[0] * x + mode[1] * y) / n)
 one = np.zeros((n, n), complex)
-one[fourier.fft_position(*mode, n)] = n * n  # the inverse FFT divides by N^2
-assert np.allclose(fourier.reconstruct(one, pupil), shape.real * pupil)
-back = fourier.reconstruct(coeffs, pupil).real
+one[lf.transforms.fft_position(*mode, n)] = n * n  # the inverse FFT divides by N^2
+assert np.allclose(lf.transforms.reconstruct(one, pupil), shape.real * pupil)
+back = lf.transforms.reconstruct(coeffs, pupil).real
 masked = np.asarray(screens.phase[:2000], dtype=float) * pupil
 error = np.abs(back - masked).max() / np.abs(masked).max()
 print(f"round trip of 2000 masked screens: max relative error {error:.1e}")
@@ -99,7 +98,7 @@ axes[0].set_ylabel("y (pixels)")
 # -30 Hz. The strong 0 Hz peak is the masked FFT's leakage of the large low-order
 # turbulence into every mode.
 
-nu_map = fourier.wind_frequency_hz(kk, ll, layer.vx, layer.vy, screens.diameter)
+nu_map = lf.transforms.wind_frequency_hz(kk, ll, layer.vx, layer.vy, screens.diameter)
 fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
 limit = np.abs(nu_map).max()
 shown = axes[0].imshow(
@@ -111,10 +110,10 @@ axes[0].set_xlabel("k")
 axes[0].set_ylabel("l")
 
 pair = [(-19, -15), (19, 15)]
-series = fourier.fourier_modes(screens, pair)  # Modes: complex c[k, l](t), nm
-psd = spectra.mode_psd(series.values, dt=screens.dt, nperseg=1024)
+series = lf.transforms.fourier_modes(screens, pair)  # Modes: complex c[k, l](t), nm
+psd = lf.pfc.mode_psd(series.values, dt=screens.dt, nperseg=1024)
 for j, (k, l) in enumerate(pair):
-    nu = float(fourier.wind_frequency_hz(k, l, layer.vx, layer.vy, screens.diameter))
+    nu = float(lf.transforms.wind_frequency_hz(k, l, layer.vx, layer.vy, screens.diameter))
     line = axes[1].semilogy(psd.freqs_hz, psd.psd[j], lw=0.9, label=f"mode ({k}, {l})")[0]
     axes[1].axvline(nu, color=line.get_color(), ls=":", lw=1.2)
     peak = psd.freqs_hz[np.argmax(np.where(np.abs(psd.freqs_hz) > 5, psd.psd[j], 0))]

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
-from lqgfourier.battle import run_telemetry_battle, telemetry_predictors
+from lqgfourier.experiments import run_telemetry_battle, telemetry_predictors
 from lqgfourier.telemetry import keck_directory, load_keck
 
 try:
@@ -86,7 +86,7 @@ if data is not None:
         curves[name] = (test.values - prediction)[valid, 0]
     fig, ax = plt.subplots(figsize=(8, 4.4), constrained_layout=True)
     for name, series in curves.items():
-        psd = lf.spectra.mode_psd(series[:, None], dt=test.dt, nperseg=2048)
+        psd = lf.pfc.mode_psd(series[:, None], dt=test.dt, nperseg=2048)
         keep = psd.freqs_hz > 0
         label = {"open loop": "pseudo-open loop", "on-sky": "on-sky (Keck's loop)"}.get(
             name, f"{name} residual"

@@ -35,7 +35,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from lqgfourier.sweeps import plot_sweep, read_sweep_csv, sweep_curves
+from lqgfourier.experiments import read_sweep_csv, sweep_curves
+from lqgfourier.plotting import plot_sweep
 
 try:
     here = Path(__file__).parent

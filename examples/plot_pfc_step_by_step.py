@@ -17,7 +17,6 @@ import scipy.signal
 
 import lqgfourier as lf
 from lqgfourier import kalman
-from lqgfourier import statespace as ss
 
 dt = 5e-4  # 2 kHz frames, as in the study
 
@@ -28,7 +27,7 @@ dt = 5e-4  # 2 kHz frames, as in the study
 # 40 Hz: ``alpha = |a| exp(2 pi i nu dt)``. The mode's coefficient is their sum, measured
 # with white noise.
 
-layers = ss.layer_model(
+layers = lf.kalman.layer_model(
     [0.999, 0.995 * np.exp(2j * np.pi * 40.0 * dt)], [0.02, 1.0], noise_var=0.05, dt=dt
 )
 rng = np.random.default_rng(0)
@@ -51,8 +50,8 @@ measured = truth + np.sqrt(layers.noise_var / 2) * (rng.normal(size=n) + 1j * rn
 # state (``L + 5`` states) and reads the closed-loop residual. python-control sees both
 # in real form (it drops imaginary parts): each complex entry becomes a 2 x 2 block.
 
-reduced = ss.reduced_model(layers, lag=2)
-study = ss.study_model(layers)
+reduced = lf.kalman.reduced_model(layers, lag=2)
+study = lf.kalman.study_model(layers)
 print("reduced states:", reduced.n_states, " study states:", study.n_states)
 sys_real = reduced.to_control()
 print(
@@ -67,11 +66,13 @@ print(
 # solves the same equation in real form. They agree, and the theoretical lag-2 error
 # follows from the Riccati solution.
 
-gain = ss.steady_state_gain(reduced.A, reduced.C, reduced.Q, reduced.R)
-gain_control = ss.steady_state_gain(reduced.A, reduced.C, reduced.Q, reduced.R, method="control")
+gain = lf.kalman.steady_state_gain(reduced.A, reduced.C, reduced.Q, reduced.R)
+gain_control = lf.kalman.steady_state_gain(
+    reduced.A, reduced.C, reduced.Q, reduced.R, method="control"
+)
 print("K (scipy)  :", np.round(gain.gain.ravel(), 4))
 print("K (control):", np.round(gain_control.gain.ravel(), 4))
-expected = ss.prediction_error_var(reduced, gain)
+expected = lf.kalman.prediction_error_var(reduced, gain)
 print(f"theoretical lag-2 error variance: {expected:.4f}")
 
 # %%

@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
-from lqgfourier import plotting, spectra, wind
+from lqgfourier import plotting
 
 N_FRAMES = 10_000
 SEED = 1
@@ -28,9 +28,9 @@ SEED = 1
 
 def mode_fit(screens, mode):
     """Welch PSD and AR(1) fits of one masked Fourier mode."""
-    coeffs = lf.fourier.fourier_modes(screens, [mode]).values
-    psd = spectra.mode_psd(coeffs, dt=screens.dt, nperseg=1024)
-    return psd, spectra.fit_peaks(psd, modes=[mode])
+    coeffs = lf.transforms.fourier_modes(screens, [mode]).values
+    psd = lf.pfc.mode_psd(coeffs, dt=screens.dt, nperseg=1024)
+    return psd, lf.pfc.fit_peaks(psd, modes=[mode])
 
 
 single = lf.atmosphere.simulate("single-14", n_frames=N_FRAMES, seed=SEED, progress=False)
@@ -51,7 +51,7 @@ for ax, screens, layers, mode in [
 ]:
     psd, fit = mode_fit(screens, mode)
     expected = [
-        float(lf.fourier.wind_frequency_hz(*mode, layer.vx, layer.vy, screens.diameter))
+        float(lf.transforms.wind_frequency_hz(*mode, layer.vx, layer.vy, screens.diameter))
         for layer in layers
     ]
     plotting.plot_psd_peaks(psd, fit, mode, wind_hz=expected, ax=ax)
@@ -71,26 +71,28 @@ axes[1].set_title("Maunakea (7 layers), mode (-22, -21)")
 # the full grid; every fitted peak votes for the velocities that would put it where it is.
 
 n = single.n
-half = lf.fourier.hermitian_half(n).ravel()
-kk, ll = lf.fourier.mode_grid(n)
+half = lf.transforms.hermitian_half(n).ravel()
+kk, ll = lf.transforms.mode_grid(n)
 modes = list(zip(kk.ravel()[half].tolist(), ll.ravel()[half].tolist(), strict=True))
 coeffs = np.concatenate(
     [
-        lf.fourier.decompose(single.phase[t : t + 2000], single.pupil).reshape(-1, n * n)[:, half]
+        lf.transforms.decompose(single.phase[t : t + 2000], single.pupil).reshape(-1, n * n)[
+            :, half
+        ]
         for t in range(0, N_FRAMES, 2000)
     ]
 )
-psd = spectra.mode_psd(coeffs, dt=single.dt)
-fit = spectra.fit_peaks(psd, modes=modes)
+psd = lf.pfc.mode_psd(coeffs, dt=single.dt)
+fit = lf.pfc.fit_peaks(psd, modes=modes)
 print(fit.summary)
-layers = wind.identify_layers(fit, diameter=single.diameter, n=n)
+layers = lf.pfc.identify_layers(fit, diameter=single.diameter, n=n)
 for layer in layers:
     print(
         f"layer: vx = {layer.vx:.2f} m/s, vy = {layer.vy:.2f} m/s "
         f"(true {single_layers[0].vx}, {single_layers[0].vy}), {layer.n_modes} modes"
     )
-table = wind.peak_identification(
-    spectra.mirror_peaks(fit, n), single_layers, diameter=single.diameter
+table = lf.pfc.peak_identification(
+    lf.pfc.mirror_peaks(fit, n), single_layers, diameter=single.diameter
 )
 print(table.table())
 
@@ -98,10 +100,10 @@ print(table.table())
 # Where the identification fails: the modes whose expected peak lies within about two
 # frequency bins (3.9 Hz) of 0 Hz, where it merges with the DC peak.
 
-expected = lf.fourier.wind_frequency_hz(
+expected = lf.transforms.wind_frequency_hz(
     kk, ll, single_layers[0].vx, single_layers[0].vy, single.diameter
 )
-full = spectra.mirror_peaks(fit, n)
+full = lf.pfc.mirror_peaks(fit, n)
 error = np.full(n * n, np.nan)
 for i, peaks in enumerate(full.peaks):
     fitted = [p.freq_hz for p in peaks if p.kind == "fit"]

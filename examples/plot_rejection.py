@@ -16,12 +16,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
-from lqgfourier import plotting, spectra
+from lqgfourier import plotting
 
 screens = lf.atmosphere.simulate("single-14", n_frames=12_000, seed=1, progress=False)
 train, test = screens[:6_000], screens[10_000:]
 mode = (-19, -15)
-nu = float(lf.fourier.wind_frequency_hz(*mode, 2.0, 13.5, screens.diameter))
+nu = float(lf.transforms.wind_frequency_hz(*mode, 2.0, 13.5, screens.diameter))
 
 integrator = lf.Integrator(lag=2).fit(train)
 pfc = lf.PFC(lag=2, progress=False).fit(train)
@@ -42,8 +42,8 @@ responses = [lf.frequency_response(p, freqs, mode=m, name=name) for name, (p, m)
 for name, (p, m) in modes.items():
     print(f"{name:20s} |R| at the wind peak ({nu:.2f} Hz): {abs(lf.rejection(p, nu, mode=m)):.4f}")
 
-coefficients = lf.fourier.fourier_modes(test, [mode]).values
-psd = spectra.mode_psd(coefficients, dt=test.dt, nperseg=1024)
+coefficients = lf.transforms.fourier_modes(test, [mode]).values
+psd = lf.pfc.mode_psd(coefficients, dt=test.dt, nperseg=1024)
 
 ax = plotting.plot_bode(responses, psd=(psd.freqs_hz, psd.psd[0]))
 ax.axvline(nu, color="k", ls=":", lw=1)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from lqgfourier.sweeps import plot_sweep, run_sweep, sweep_config_from_dict
+from lqgfourier.experiments import run_sweep, sweep_config_from_dict
+from lqgfourier.plotting import plot_sweep
 
 # %%
 # The sweep: the tables of a TOML config (``examples/sweeps/noise.toml`` is a file of

@@ -594,7 +594,7 @@ def test_pfc_single_layer_resolved_peak(single_layer_pfc: tuple[lf.PFC, lf.Scree
     stride = pfc.transform_.size // screens.n  # type: ignore[attr-defined]
     resolution = 1 / (1024 * DT)
     for k, l in [(-3, -2), (-2, 2), (2, -3), (0, 3)]:
-        nu = float(lf.fourier.wind_frequency_hz(k, l, 2.0, 13.5, screens.diameter))
+        nu = float(lf.transforms.wind_frequency_hz(k, l, 2.0, 13.5, screens.diameter))
         assert abs(nu) > 4 * resolution  # resolved: well away from the DC peak
         r_pfc = abs(lf.rejection(pfc, nu, mode=(stride * k, stride * l)))
         r_int = abs(lf.rejection(integrator, nu, mode=(k, l)))
@@ -637,7 +637,7 @@ def test_pfc_single_layer_stable_on_every_mode(
     # python-control's closed loop, from the state space, crosses the unit circle at the
     # margin map's gain limit on the least robust mode (and a typical one).
     stride = pfc.transform_.size // 16  # type: ignore[attr-defined]
-    index = lf.fourier.mode_index(16)
+    index = lf.transforms.mode_index(16)
     for row, col in [
         np.unravel_index(np.argmin(margins.gain_margin_upper), (16, 16)),
         (3, 13),
@@ -667,11 +667,11 @@ def _periodic_ar1_screens(n_frames: int, seed: int, bin_hz: float) -> tuple[lf.S
 
     rng = np.random.default_rng(seed)
     n, r = 8, 0.97
-    index = lf.fourier.mode_index(n)
+    index = lf.transforms.mode_index(n)
     k, l = np.meshgrid(index, index, indexing="xy")
-    nu = lf.fourier.wind_frequency_hz(k, l, 8 * bin_hz, 12 * bin_hz, 1.0)
+    nu = lf.transforms.wind_frequency_hz(k, l, 8 * bin_hz, 12 * bin_hz, 1.0)
     coeffs = np.zeros((n_frames + 500, n, n), dtype=complex)
-    for row, col in zip(*np.nonzero(lf.fourier.hermitian_half(n)), strict=True):
+    for row, col in zip(*np.nonzero(lf.transforms.hermitian_half(n)), strict=True):
         partner = ((-row) % n, (-col) % n)
         if partner == (row, col):
             coeffs[:, row, col] = lfilter([1.0], [1.0, -r], rng.normal(size=n_frames + 500))
@@ -698,8 +698,8 @@ def test_eof_projected_rejection_matches_the_replay() -> None:
     eof = lf.EOF(lag=2, n_history=3, alpha=1e-6, alpha_scale="relative").fit(train)
     res = lf.replay({"eof": eof}, test, keep_residuals=True)
     assert res.residuals is not None
-    c_in = lf.fourier.decompose(test.phase[4:])
-    c_res = lf.fourier.decompose(res.residuals["eof"][4:])
+    c_in = lf.transforms.decompose(test.phase[4:])
+    c_res = lf.transforms.decompose(res.residuals["eof"][4:])
     deviations = []
     for k, l in [(1, 0), (0, 1), (1, 1), (-2, 1), (2, 3), (-3, -1), (3, -2), (-1, 3)]:
         row, col = l % 8, k % 8

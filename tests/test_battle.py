@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 import lqgfourier as lf
-from lqgfourier.battle import (
+from lqgfourier.cli import main
+from lqgfourier.experiments import (
     PRESETS,
     STUDY_RESULTS,
     BattleSizes,
     run_battle,
     run_telemetry_battle,
 )
-from lqgfourier.battle_report import write_battle_report, write_telemetry_report
-from lqgfourier.cli import main
+from lqgfourier.reporting import write_battle_report, write_telemetry_report
 
 TINY = BattleSizes(
     name="tiny",
@@ -32,7 +32,7 @@ TINY = BattleSizes(
 
 
 @pytest.fixture(scope="module")
-def tiny_battle() -> lf.battle.BattleResult:
+def tiny_battle() -> lf.experiments.BattleResult:
     return run_battle(
         preset=TINY, atmospheres=("single-14",), seed=3, progress=False, log=lambda message: None
     )

@@ -200,8 +200,8 @@ def test_bound_columns_in_the_replay_table(tmp_path: Path) -> None:
         res.with_columns({"x": {"pfc": 1.0}})
     with pytest.raises(ValueError, match="needs at least 256 frames"):
         lf.mode_prediction_bound(modes[:100], 2, nperseg=256)
-    assert lf.bounds.welch_log_bias(8192, 256) == pytest.approx(_welch_factor(8192, 256))
+    assert lf.evaluation.welch_log_bias(8192, 256) == pytest.approx(_welch_factor(8192, 256))
     with pytest.raises(ValueError, match="must be >= nperseg"):
-        lf.bounds.welch_log_bias(100, 256)
+        lf.evaluation.welch_log_bias(100, 256)
     with pytest.raises(ValueError, match="differences is empty"):
         lf.mode_prediction_bound(modes, 2, nperseg=256, differences=())

@@ -14,7 +14,9 @@ import pytest
 
 import lqgfourier as lf
 from lqgfourier import cli
+from lqgfourier.cli import main as cli_main
 from lqgfourier.io import load_dataset, read_json, save_dataset, sidecar_path
+from lqgfourier.predictors import registry
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -199,9 +201,7 @@ def test_replay_param_reaches_the_predictor(
             self.label, self.scale = label, scale  # scikit-learn rule: store the options
             seen.update(lag=lag, label=label, scale=scale)
 
-    monkeypatch.setitem(cli.PREDICTOR_CLASSES, "recorder", "Recorder")
-    monkeypatch.setattr(lf, "Recorder", Recorder, raising=False)
-    assert cli.available_predictors()["recorder"] is Recorder  # a new predictor joins by name
+    monkeypatch.setitem(registry.REGISTRY, "recorder", Recorder)  # one entry joins it
     code, out, err = run(
         capsys,
         "replay",
@@ -220,12 +220,13 @@ def test_replay_param_reaches_the_predictor(
     assert "| recorder |" in out
 
 
-def test_registry_matches_the_installed_classes() -> None:
-    found = cli.available_predictors()
-    assert found["integrator"] is lf.Integrator
-    for name, class_name in cli.PREDICTOR_CLASSES.items():
-        installed = hasattr(lf, class_name) or hasattr(lf.predictors, class_name)
-        assert (name in found) == installed
+def test_registry_lists_the_package_predictors() -> None:
+    assert {
+        "integrator": lf.Integrator,
+        "leaky": lf.LeakyIntegrator,
+        "pfc": lf.PFC,
+        "eof": lf.EOF,
+    } == registry.REGISTRY
 
 
 @pytest.mark.parametrize(
@@ -330,7 +331,7 @@ def test_simulate_refuses_a_folder(capsys: pytest.CaptureFixture[str], tmp_path:
 def test_a_new_subcommand_is_one_registration(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(cli, "SUBCOMMANDS", dict(cli.SUBCOMMANDS))
+    monkeypatch.setattr(cli_main, "SUBCOMMANDS", dict(cli_main.SUBCOMMANDS))
 
     def configure(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--times", type=int, default=1)
@@ -339,10 +340,8 @@ def test_a_new_subcommand_is_one_registration(
         print("hello " * args.times)
         return 0
 
-    cli.register(
-        cli.Subcommand(
-            "hello", "say hello", "Says hello.", "  lqgfourier hello", configure, execute
-        )
+    cli_main.SUBCOMMANDS["hello"] = cli.Subcommand(
+        "hello", "say hello", "Says hello.", "  lqgfourier hello", configure, execute
     )
     code, out, _ = run(capsys, "hello", "--times", "2")
     assert code == 0 and out.strip() == "hello hello"
@@ -353,7 +352,7 @@ def test_a_new_subcommand_is_one_registration(
 def test_user_errors_raised_by_a_command_and_ctrl_c(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(cli, "SUBCOMMANDS", dict(cli.SUBCOMMANDS))
+    monkeypatch.setattr(cli_main, "SUBCOMMANDS", dict(cli_main.SUBCOMMANDS))
 
     def fail(args: argparse.Namespace) -> int:
         raise ValueError("first line\nsecond line")
@@ -361,8 +360,8 @@ def test_user_errors_raised_by_a_command_and_ctrl_c(
     def interrupt(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
-    cli.register(cli.Subcommand("fail", "h", "d", "e", lambda p: None, fail))
-    cli.register(cli.Subcommand("stop", "h", "d", "e", lambda p: None, interrupt))
+    cli_main.SUBCOMMANDS["fail"] = cli.Subcommand("fail", "h", "d", "e", lambda p: None, fail)
+    cli_main.SUBCOMMANDS["stop"] = cli.Subcommand("stop", "h", "d", "e", lambda p: None, interrupt)
     code, _, err = run(capsys, "fail")
     assert_one_line_error(code, err, "first line second line")
     code, _, err = run(capsys, "stop")

@@ -10,7 +10,7 @@ from scipy.ndimage import gaussian_filter
 from scipy.special import j0, j1
 
 import lqgfourier as lf
-from lqgfourier.contrast import (
+from lqgfourier.evaluation import (
     ContrastCurve,
     azimuthal_average,
     contrast_curve,

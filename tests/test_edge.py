@@ -15,7 +15,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 import lqgfourier as lf
-from lqgfourier.edge import edge_transform, extend
+from lqgfourier.transforms import edge_transform, extend
 
 
 def _pupil(n: int) -> np.ndarray:
@@ -67,7 +67,7 @@ def test_masked_method_is_the_masked_fft() -> None:
     tr = edge_transform(pupil, diameter=2.0, method="masked")
     phase = np.random.default_rng(2).normal(size=(2, 16, 16))
     np.testing.assert_allclose(tr.forward(phase), np.fft.rfft2(phase * pupil), rtol=0, atol=1e-10)
-    full = lf.fourier.decompose(phase, pupil)
+    full = lf.transforms.decompose(phase, pupil)
     np.testing.assert_allclose(tr.forward(phase), full[..., : 16 // 2 + 1], rtol=0, atol=1e-10)
     assert tr.size == 16 and tr.grid_diameter_m == pytest.approx(2.0)
 
@@ -84,7 +84,7 @@ def test_unique_cells_and_conjugate_partners() -> None:
     n = 12
     tr = edge_transform(_pupil(n), diameter=2.0)
     # One mode of each conjugate pair: P^2 / 2 + 2 for an even side P (fourier.hermitian_half).
-    assert int(tr.unique_cells().sum()) == int(lf.fourier.hermitian_half(tr.size).sum())
+    assert int(tr.unique_cells().sum()) == int(lf.transforms.hermitian_half(tr.size).sum())
     coeffs = tr.forward(np.random.default_rng(3).normal(size=(n, n))).ravel()
     partner = tr.partner_cells()
     redundant = ~tr.unique_cells().ravel()

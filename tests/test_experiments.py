@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import lqgfourier as lf
-from lqgfourier import experiments
+from lqgfourier.evaluation import signal_rms
 from lqgfourier.experiments import METRICS, RunSpec, row_columns, run_one, simulate_truth
-from lqgfourier.noise import signal_rms
+from lqgfourier.predictors import registry
 
 TINY = {"n": 16, "n_train": 300, "n_test": 300}
 
@@ -45,8 +45,7 @@ class Spy(lf.Integrator):
 
 @pytest.fixture
 def spy_registry(monkeypatch: pytest.MonkeyPatch) -> None:
-    registry = {**experiments.predictor_registry(), "spy": Spy}
-    monkeypatch.setattr(experiments, "predictor_registry", lambda: registry)
+    monkeypatch.setitem(registry.REGISTRY, "spy", Spy)
     Spy.seen.clear()
 
 
@@ -266,10 +265,6 @@ def test_local_eof_beats_the_integrator_on_a_tiny_grid() -> None:
 
 
 def test_pfc_runs_on_a_tiny_grid(monkeypatch: pytest.MonkeyPatch) -> None:
-    pfc = pytest.importorskip("lqgfourier.predictors.pfc")
-    # Until lqgfourier exports PFC, the CLI registry does not list it: add it here.
-    registry = {**experiments.predictor_registry(), "pfc": pfc.PFC}
-    monkeypatch.setattr(experiments, "predictor_registry", lambda: registry)
     spec = RunSpec(n=16, n_train=1200, n_test=400, predictors={"pfc": {"nperseg": 256}})
     row = run_one(spec)
     assert row["status"] == "ok", row["error"]

@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 import scipy.signal
 
+import lqgfourier as lf
 from lqgfourier import kalman
-from lqgfourier import statespace as ss
 
 
-def _models(seed: int) -> list[ss.LayerModel]:
+def _models(seed: int) -> list[lf.kalman.LayerModel]:
     rng = np.random.default_rng(seed)
     out = []
     for i, n_layers in enumerate([1, 2, 3, 4, 2, 3]):
         radius = np.concatenate([[0.999], rng.uniform(0.95, 0.999, n_layers - 1)])
         freq = np.concatenate([[0.0], rng.uniform(-0.1, 0.1, n_layers - 1)])
         out.append(
-            ss.layer_model(
+            lf.kalman.layer_model(
                 radius * np.exp(2j * np.pi * freq),
                 rng.uniform(0.5, 2.0, n_layers),
                 noise_var=[0.0, 0.3][i % 2],
@@ -44,7 +44,7 @@ def test_fast_path_matches_filterpy(lag: int) -> None:
     bank = kalman.filter_bank(models, lag=lag)
     fast = bank.run(y)
     for m, model in enumerate(models):
-        reference = kalman.filterpy_predict(ss.reduced_model(model, lag=lag), y[:, m])
+        reference = kalman.filterpy_predict(lf.kalman.reduced_model(model, lag=lag), y[:, m])
         scale = np.abs(reference).max()
         np.testing.assert_allclose(fast[:, m], reference, rtol=0, atol=1e-8 * scale)
 
@@ -92,9 +92,9 @@ def test_single_precision_is_close() -> None:
 def test_repeated_layers_match_filterpy() -> None:
     # Two layers with one alpha: their difference is unobservable (a zero output weight in
     # the modal form); the predictions are still exact.
-    model = ss.layer_model([0.99, 0.99, 0.9], [1.0, 1.0, 0.5], noise_var=0.1, dt=1e-3)
+    model = lf.kalman.layer_model([0.99, 0.99, 0.9], [1.0, 1.0, 0.5], noise_var=0.1, dt=1e-3)
     y = _series(10, 400, 1)
-    reference = kalman.filterpy_predict(ss.reduced_model(model, lag=2), y[:, 0])
+    reference = kalman.filterpy_predict(lf.kalman.reduced_model(model, lag=2), y[:, 0])
     bank = kalman.filter_bank([model], lag=2)
     np.testing.assert_allclose(bank.run(y)[:, 0], reference, rtol=0, atol=1e-8)
     state = bank.initial_state()
@@ -113,7 +113,7 @@ def test_direct_update_path_matches_filterpy(monkeypatch: pytest.MonkeyPatch) ->
     state = bank.initial_state()
     fast = np.vstack([bank.run(y[:150], state), bank.run(y[150:], state)])
     for m, model in enumerate(models):
-        reference = kalman.filterpy_predict(ss.reduced_model(model, lag=2), y[:, m])
+        reference = kalman.filterpy_predict(lf.kalman.reduced_model(model, lag=2), y[:, m])
         np.testing.assert_allclose(fast[:, m], reference, rtol=0, atol=1e-8)
 
 
@@ -127,8 +127,10 @@ def test_study_formulation_matches_reduced(method: str) -> None:
         commands = rng.normal(size=600) + 1j * rng.normal(size=600)
         measured = np.zeros(600, dtype=complex)
         measured[1:] = phi[:-1] - commands[:-1]
-        study = kalman.run_model(ss.study_model(model), measured, commands=commands, method=method)
-        reduced = kalman.run_model(ss.reduced_model(model, lag=2), phi, method=method)
+        study = kalman.run_model(
+            lf.kalman.study_model(model), measured, commands=commands, method=method
+        )
+        reduced = kalman.run_model(lf.kalman.reduced_model(model, lag=2), phi, method=method)
         # Step t of the study model has measured phi(t-1): it is step t-1 of the reduced.
         np.testing.assert_allclose(study[1:], reduced[:-1], rtol=0, atol=1e-8)
 
@@ -138,7 +140,7 @@ def test_run_model_matches_the_bank() -> None:
     y = _series(15, 300, len(models))
     fast = kalman.filter_bank(models, lag=2).run(y)
     for m, model in enumerate(models):
-        slow = kalman.run_model(ss.reduced_model(model, lag=2), y[:, m])
+        slow = kalman.run_model(lf.kalman.reduced_model(model, lag=2), y[:, m])
         np.testing.assert_allclose(fast[:, m], slow, rtol=0, atol=1e-10)
 
 
@@ -155,9 +157,9 @@ def test_empirical_prediction_error_matches_riccati() -> None:
     w = np.sqrt(s2 / 2) * (rng.normal(size=n) + 1j * rng.normal(size=n))
     x = scipy.signal.lfilter([1.0], [1.0, -a], w)
     y = x + np.sqrt(r / 2) * (rng.normal(size=n) + 1j * rng.normal(size=n))
-    model = ss.layer_model([a], [s2], noise_var=r, dt=1e-3)
-    reduced = ss.reduced_model(model, lag=lag)
-    expected = ss.prediction_error_var(reduced, ss.model_gain(reduced))
+    model = lf.kalman.layer_model([a], [s2], noise_var=r, dt=1e-3)
+    reduced = lf.kalman.reduced_model(model, lag=lag)
+    expected = lf.kalman.prediction_error_var(reduced, lf.kalman.model_gain(reduced))
     pred = kalman.filter_bank([model], lag=lag).run(y[:, None])[:, 0]
     error = x[1000 + lag :] - pred[1000:-lag]  # past the filter's start-up transient
     assert np.mean(np.abs(error) ** 2) == pytest.approx(expected, rel=0.03)
@@ -176,4 +178,4 @@ def test_bank_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="one shape"):
         kalman.bank_from_gains(np.zeros((2, 2)), np.zeros((2, 1)), lag=2)
     with pytest.raises(ValueError, match="reduced model"):
-        kalman.filterpy_predict(ss.study_model(_models(0)[1]), np.zeros(3))
+        kalman.filterpy_predict(lf.kalman.study_model(_models(0)[1]), np.zeros(3))

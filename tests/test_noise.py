@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import lqgfourier as lf
-from lqgfourier.noise import add_wfs_noise, noise_sigma, signal_rms
+from lqgfourier.evaluation import add_wfs_noise, noise_sigma, signal_rms
 
 N = 16
 PUPIL = lf.circular_mask(N, 8.0, grid_diameter_m=8.0)

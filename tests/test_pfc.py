@@ -13,7 +13,6 @@ import pytest
 import scipy.signal
 
 import lqgfourier as lf
-from lqgfourier import statespace as ss
 from lqgfourier.predictors.pfc import LAYER_CUTOFFS
 
 DT = 5e-4
@@ -139,8 +138,10 @@ def test_modes_noise_variance_improves_a_noisy_mode() -> None:
     alpha, sigma2, r = 0.995 * np.exp(2j * np.pi * 40.0 * DT), 1.0, 0.5
     x, y = _ar1_modes(40_000, alpha=alpha, sigma2=sigma2, noise=r, seed=4)
     train, test = lf.Modes(y[:, None], dt=DT).split(20_000)
-    model = ss.reduced_model(ss.layer_model([alpha], [sigma2], noise_var=r, dt=DT), lag=2)
-    optimum = ss.prediction_error_var(model, ss.model_gain(model))
+    model = lf.kalman.reduced_model(
+        lf.kalman.layer_model([alpha], [sigma2], noise_var=r, dt=DT), lag=2
+    )
+    optimum = lf.kalman.prediction_error_var(model, lf.kalman.model_gain(model))
     errors = {}
     for noise_var in (0.0, r):
         pred = lf.PFC(lag=2, noise_var=noise_var, progress=False).fit(train).predict(test)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lqgfourier import regression as rg
+import lqgfourier as lf
 
 
 def explicit_history(x: np.ndarray, lag: int, n_history: int) -> tuple[np.ndarray, np.ndarray]:
@@ -24,7 +24,7 @@ def explicit_history(x: np.ndarray, lag: int, n_history: int) -> tuple[np.ndarra
 @pytest.mark.parametrize(("lag", "n_history", "chunk"), [(1, 1, 5), (2, 3, 7), (3, 2, 1000)])
 def test_normal_equations_match_explicit_history_matrix(lag, n_history, chunk):
     x = np.random.default_rng(0).normal(size=(83, 4))
-    ne = rg.history_normal_equations(x, lag=lag, n_history=n_history, chunk=chunk)
+    ne = lf.eof.history_normal_equations(x, lag=lag, n_history=n_history, chunk=chunk)
     d, p = explicit_history(x, lag, n_history)
     assert ne.n_samples == d.shape[1] == 83 - lag - n_history + 1
     np.testing.assert_allclose(ne.gram, d @ d.T, rtol=1e-12, atol=1e-11)
@@ -34,7 +34,7 @@ def test_normal_equations_match_explicit_history_matrix(lag, n_history, chunk):
 def test_normal_equations_complex_use_conjugate_transpose():
     rng = np.random.default_rng(1)
     x = rng.normal(size=(60, 3)) + 1j * rng.normal(size=(60, 3))
-    ne = rg.history_normal_equations(x, lag=2, n_history=2, chunk=9)
+    ne = lf.eof.history_normal_equations(x, lag=2, n_history=2, chunk=9)
     d, p = explicit_history(x, 2, 2)
     np.testing.assert_allclose(ne.gram, d @ d.conj().T, rtol=1e-12, atol=1e-11)
     np.testing.assert_allclose(ne.cross, p @ d.conj().T, rtol=1e-12, atol=1e-11)
@@ -48,7 +48,7 @@ def test_mask_selects_pixels_and_memmap_gives_the_same_result(tmp_path):
     path = tmp_path / "frames.npy"
     np.save(path, frames)
     on_disk = np.load(path, mmap_mode="r")
-    ne = rg.history_normal_equations(on_disk, lag=2, n_history=3, mask=mask, chunk=16)
+    ne = lf.eof.history_normal_equations(on_disk, lag=2, n_history=3, mask=mask, chunk=16)
     d, p = explicit_history(frames[:, mask].astype(np.float64), 2, 3)
     np.testing.assert_allclose(ne.gram, d @ d.T, rtol=1e-12, atol=1e-10)
     np.testing.assert_allclose(ne.cross, p @ d.T, rtol=1e-12, atol=1e-10)
@@ -56,7 +56,7 @@ def test_mask_selects_pixels_and_memmap_gives_the_same_result(tmp_path):
 
 def test_lagged_products_match_direct_sums():
     x = np.random.default_rng(3).normal(size=(40, 3))
-    out = rg.lagged_products(x, [0, 2, 5], chunk=6)
+    out = lf.eof.lagged_products(x, [0, 2, 5], chunk=6)
     for i, d in enumerate([0, 2, 5]):
         expected = sum(np.outer(x[s], x[s - d]) for s in range(d, 40))
         np.testing.assert_allclose(out[i], expected, rtol=1e-12, atol=1e-12)
@@ -65,7 +65,7 @@ def test_lagged_products_match_direct_sums():
 def test_neighbor_indices_square_patch_and_pupil_edge():
     mask = np.ones((4, 4), bool)
     mask[0, 0] = False
-    nb = rg.neighbor_indices(mask, 1)
+    nb = lf.eof.neighbor_indices(mask, 1)
     assert nb.shape == (15, 9)
     index = -np.ones((4, 4), int)
     index[mask] = np.arange(15)
@@ -80,8 +80,8 @@ def test_local_normal_equations_match_explicit_per_pixel_regression():
     frames = rng.normal(size=(50, 4, 4))
     mask = np.ones((4, 4), bool)
     mask[3, 3] = False
-    nb = rg.neighbor_indices(mask, 1)
-    ne = rg.local_normal_equations(frames, nb, lag=2, n_history=2, mask=mask, chunk=8)
+    nb = lf.eof.neighbor_indices(mask, 1)
+    ne = lf.eof.local_normal_equations(frames, nb, lag=2, n_history=2, mask=mask, chunk=8)
     x = frames[:, mask]
     for q in (0, 5, 14):
         idx = nb[q]
@@ -98,12 +98,12 @@ def test_tiled_local_normal_equations_equal_the_untiled_ones():
     mask = np.ones((20, 20), bool)
     mask[:3, :4] = False
     frames = rng.normal(size=(90, 20, 20))
-    nb = rg.neighbor_indices(mask, 2)
+    nb = lf.eof.neighbor_indices(mask, 2)
     rows, cols = np.nonzero(mask)
     tiles = (rows // 7) * 3 + cols // 7  # nine 7x7 tiles (some partial)
     kwargs = {"lag": 2, "n_history": 3, "mask": mask, "chunk": 32}
-    tiled = rg.local_normal_equations(frames, nb, tiles=tiles, **kwargs)
-    full = rg.local_normal_equations(frames, nb, **kwargs)
+    tiled = lf.eof.local_normal_equations(frames, nb, tiles=tiles, **kwargs)
+    full = lf.eof.local_normal_equations(frames, nb, **kwargs)
     np.testing.assert_allclose(tiled.gram, full.gram, rtol=1e-12, atol=1e-10)
     np.testing.assert_allclose(tiled.cross, full.cross, rtol=1e-12, atol=1e-10)
 
@@ -111,7 +111,7 @@ def test_tiled_local_normal_equations_equal_the_untiled_ones():
 def test_grouped_lagged_products_are_blocks_of_the_full_ones():
     x = np.random.default_rng(12).normal(size=(50, 6))
     groups = [np.array([0, 3, 5]), np.array([1, 2])]
-    out = rg.grouped_lagged_products(x, [0, 3], groups, chunk=7)
+    out = lf.eof.grouped_lagged_products(x, [0, 3], groups, chunk=7)
     for i, d in enumerate([0, 3]):
         full = sum(np.outer(x[s], x[s - d]) for s in range(d, 50))
         for k, g in enumerate(groups):
@@ -123,10 +123,10 @@ def test_solve_ridge_matches_numpy_and_relative_alpha_uses_mean_eigenvalue():
     d = rng.normal(size=(6, 100))
     p = rng.normal(size=(2, 100))
     g, b = d @ d.T, p @ d.T
-    coef, alpha_abs = rg.solve_ridge(g, b, alpha=3.0)
+    coef, alpha_abs = lf.eof.solve_ridge(g, b, alpha=3.0)
     np.testing.assert_allclose(coef, np.linalg.solve(g + 3.0 * np.eye(6), b.T).T, rtol=1e-12)
     assert alpha_abs == 3.0
-    coef, alpha_abs = rg.solve_ridge(g, b, alpha=0.1, alpha_scale="relative")
+    coef, alpha_abs = lf.eof.solve_ridge(g, b, alpha=0.1, alpha_scale="relative")
     mean_eig = np.linalg.eigvalsh(g).mean()
     assert alpha_abs == pytest.approx(0.1 * mean_eig, rel=1e-12)
     expected = np.linalg.solve(g + alpha_abs * np.eye(6), b.T).T
@@ -142,7 +142,7 @@ def test_ridge_equals_augmented_least_squares():
     a = np.vstack([d.T, np.sqrt(alpha) * np.eye(5)])
     rhs = np.vstack([p.T, np.zeros((5, 3))])
     expected = np.linalg.lstsq(a, rhs, rcond=None)[0].T
-    coef, _ = rg.solve_ridge(d @ d.T, p @ d.T, alpha=alpha)
+    coef, _ = lf.eof.solve_ridge(d @ d.T, p @ d.T, alpha=alpha)
     np.testing.assert_allclose(coef, expected, rtol=1e-10)
 
 
@@ -154,7 +154,7 @@ def test_batched_solve_matches_per_system_solves_and_zeroes_missing_features():
     d[1, 3] = 0.0  # a missing neighbour contributes nothing
     g = np.einsum("pkt,plt->pkl", d, d)
     b = rng.normal(size=(4, 5)) * valid
-    coef, _ = rg.solve_ridge_batched(g, b, alpha=0.5, valid=valid)
+    coef, _ = lf.eof.solve_ridge_batched(g, b, alpha=0.5, valid=valid)
     for q in range(4):
         keep = valid[q]
         expected = np.linalg.solve(g[q][np.ix_(keep, keep)] + 0.5 * np.eye(keep.sum()), b[q, keep])
@@ -165,26 +165,26 @@ def test_batched_solve_matches_per_system_solves_and_zeroes_missing_features():
 def test_singular_and_non_finite_systems_raise_naming_alpha():
     g = np.ones((2, 2))  # rank 1
     with pytest.raises(ValueError, match="alpha=0"):
-        rg.solve_ridge(g, np.ones((1, 2)), alpha=0.0)
+        lf.eof.solve_ridge(g, np.ones((1, 2)), alpha=0.0)
     bad = np.eye(2)
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match=r"NaN or infinity.*alpha"):
-        rg.solve_ridge(bad, np.ones((1, 2)), alpha=1.0)
+        lf.eof.solve_ridge(bad, np.ones((1, 2)), alpha=1.0)
     with pytest.raises(ValueError, match="alpha=0 needs at least as many"):
-        rg.solve_ridge(np.eye(3), np.ones((1, 3)), alpha=0.0, n_samples=2)
+        lf.eof.solve_ridge(np.eye(3), np.ones((1, 3)), alpha=0.0, n_samples=2)
     with pytest.raises(ValueError, match=r"pixel 1.*alpha"):
-        rg.solve_ridge_batched(np.stack([np.eye(2), g]), np.ones((2, 2)), alpha=0.0)
+        lf.eof.solve_ridge_batched(np.stack([np.eye(2), g]), np.ones((2, 2)), alpha=0.0)
 
 
 def test_nan_frames_and_short_series_raise():
     x = np.ones((20, 2))
     x[7, 1] = np.nan
     with pytest.raises(ValueError, match="NaN or infinite values \\(first at frame 7\\)"):
-        rg.history_normal_equations(x, lag=1, n_history=2)
+        lf.eof.history_normal_equations(x, lag=1, n_history=2)
     with pytest.raises(ValueError, match="at least 5 frames"):
-        rg.history_normal_equations(np.ones((4, 2)), lag=2, n_history=3)
+        lf.eof.history_normal_equations(np.ones((4, 2)), lag=2, n_history=3)
     with pytest.raises(ValueError, match="lag must be >= 1"):
-        rg.history_normal_equations(np.ones((10, 2)), lag=0, n_history=1)
+        lf.eof.history_normal_equations(np.ones((10, 2)), lag=0, n_history=1)
 
 
 def _two_layer_frozen_flow(n: int, n_frames: int, seed: int) -> np.ndarray:
@@ -210,10 +210,10 @@ def test_precision_trap_float32_products_fail_where_float64_succeeds():
     n = 24
     frames = _two_layer_frozen_flow(n, 4000, seed=1)
     mask = np.ones((n, n), bool)
-    nb = rg.neighbor_indices(mask, 2)
+    nb = lf.eof.neighbor_indices(mask, 2)
     kwargs = {"lag": 2, "n_history": 3, "mask": mask}
-    ne = rg.local_normal_equations(frames[:3000], nb, **kwargs)
-    coef, _ = rg.solve_ridge_batched(
+    ne = lf.eof.local_normal_equations(frames[:3000], nb, **kwargs)
+    coef, _ = lf.eof.solve_ridge_batched(
         ne.gram, ne.cross, alpha=1e-10, alpha_scale="relative", valid=ne.valid
     )
     x = frames[3000:].reshape(1000, -1).astype(np.float64)
@@ -225,9 +225,9 @@ def test_precision_trap_float32_products_fail_where_float64_succeeds():
     rms = np.sqrt(np.mean((x[4:] - pred)[:, interior.ravel()] ** 2))
     assert rms < 0.01  # nm; the integrator's error here is ~25 nm
 
-    ne32 = rg.local_normal_equations(frames[:3000], nb, dtype=np.float32, **kwargs)
+    ne32 = lf.eof.local_normal_equations(frames[:3000], nb, dtype=np.float32, **kwargs)
     with pytest.raises(ValueError, match=r"not positive definite.*alpha"):
-        rg.solve_ridge_batched(
+        lf.eof.solve_ridge_batched(
             ne32.gram, ne32.cross, alpha=1e-10, alpha_scale="relative", valid=ne32.valid
         )
 
@@ -238,15 +238,15 @@ def _small_problem(seed: int = 8) -> tuple[np.ndarray, np.ndarray]:
     x = np.zeros((3000, 2))
     for t in range(2, 3000):
         x[t] = [1.7, 1.5] * x[t - 1] - [0.8, 0.7] * x[t - 2] + rng.normal(size=2)
-    ne = rg.history_normal_equations(x, lag=2, n_history=5)
+    ne = lf.eof.history_normal_equations(x, lag=2, n_history=5)
     return ne.gram, ne.cross
 
 
 def test_cvxpy_matches_closed_form_and_reuses_the_compiled_problem():
     g, b = _small_problem()
-    problem = rg.CvxpyRidge(2, 10, n_history=5)
+    problem = lf.eof.CvxpyRidge(2, 10, n_history=5)
     for alpha in (1.0, 300.0):
-        closed, _ = rg.solve_ridge(g, b, alpha=alpha)
+        closed, _ = lf.eof.solve_ridge(g, b, alpha=alpha)
         got = problem.solve(g, b, alpha=alpha)
         assert np.linalg.norm(got - closed) <= 1e-6 * np.linalg.norm(closed)
     assert problem.n_compiles == 1  # the second alpha only updated the Parameter
@@ -258,7 +258,7 @@ def test_cvxpy_l1_matches_soft_thresholding_on_an_orthogonal_design():
     g = np.diag([4.0, 9.0, 1.0])
     b = np.array([[3.0, -0.5, 2.0]])
     alpha, l1 = 1.0, 2.0
-    problem = rg.CvxpyRidge(1, 3, l1=True)
+    problem = lf.eof.CvxpyRidge(1, 3, l1=True)
     got = problem.solve(g, b, alpha=alpha, l1=l1)
     expected = np.sign(b) * np.maximum(np.abs(b) - l1 / 2, 0.0) / (np.diag(g) + alpha)
     np.testing.assert_allclose(got, expected, atol=1e-7)
@@ -268,15 +268,15 @@ def test_cvxpy_l1_matches_soft_thresholding_on_an_orthogonal_design():
 def test_cvxpy_gain_bound_clips_a_one_tap_filter():
     # One feature, one tap: |H| = |f| everywhere, so the bound is a clip of b / (g + a).
     g, b = np.array([[2.0]]), np.array([[3.0]])
-    problem = rg.CvxpyRidge(1, 1, max_gain=0.5)
+    problem = lf.eof.CvxpyRidge(1, 1, max_gain=0.5)
     np.testing.assert_allclose(problem.solve(g, b, alpha=0.0), [[0.5]], rtol=1e-6)
-    loose = rg.CvxpyRidge(1, 1, max_gain=10.0)
+    loose = lf.eof.CvxpyRidge(1, 1, max_gain=10.0)
     np.testing.assert_allclose(loose.solve(g, b, alpha=0.0), [[1.5]], rtol=1e-6)
 
 
 def test_cvxpy_gain_bound_holds_on_the_frequency_grid():
     g, b = _small_problem()
-    free, _ = rg.solve_ridge(g, b, alpha=1.0)
+    free, _ = lf.eof.solve_ridge(g, b, alpha=1.0)
     omega = np.linspace(0, np.pi, 64)
     phase = np.exp(-1j * np.outer(omega, np.arange(5)))
 
@@ -285,7 +285,7 @@ def test_cvxpy_gain_bound_holds_on_the_frequency_grid():
         return np.abs(np.einsum("fj,ajb->fab", phase, blocks)).max()
 
     bound = 0.5 * max_gain(free)
-    got = rg.CvxpyRidge(2, 10, n_history=5, max_gain=bound).solve(g, b, alpha=1.0)
+    got = lf.eof.CvxpyRidge(2, 10, n_history=5, max_gain=bound).solve(g, b, alpha=1.0)
     assert max_gain(got) <= bound * (1 + 1e-6)
     assert max_gain(got) >= bound * (1 - 1e-3)  # the bound is active
 
@@ -294,11 +294,11 @@ def test_cvxpy_gain_bound_holds_on_the_frequency_grid():
 def test_cvxpy_status_other_than_optimal_raises():
     # SCS stopped after two iterations reports "optimal_inaccurate": refused, not used.
     g, b = _small_problem()
-    problem = rg.CvxpyRidge(2, 10, n_history=5, solver="SCS", solver_options={"max_iters": 2})
+    problem = lf.eof.CvxpyRidge(2, 10, n_history=5, solver="SCS", solver_options={"max_iters": 2})
     with pytest.raises(ValueError, match="status 'optimal_inaccurate', not optimal"):
         problem.solve(g, b, alpha=1.0)
 
 
 def test_cvxpy_refuses_complex_data():
     with pytest.raises(ValueError, match="real data only"):
-        rg.CvxpyRidge(1, 1).solve(np.eye(1) * (1 + 0j), np.ones((1, 1)) * 1j, alpha=1.0)
+        lf.eof.CvxpyRidge(1, 1).solve(np.eye(1) * (1 + 0j), np.ones((1, 1)) * 1j, alpha=1.0)

@@ -17,8 +17,8 @@ import pytest
 from PIL import Image
 
 import lqgfourier as lf
-from lqgfourier.report import Report, ReportPaths, markdown_to_html, package_versions
-from lqgfourier.report_figures import write_residual_movie
+from lqgfourier.plotting import write_residual_movie
+from lqgfourier.reporting import Report, ReportPaths, markdown_to_html, package_versions
 
 TABLE = "| predictor | WFE mean (nm) |\n|---|---|\n| integrator | 12.84 |\n| pfc | 6.48 |"
 

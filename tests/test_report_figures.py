@@ -12,8 +12,8 @@ import pytest
 from PIL import Image
 
 import lqgfourier as lf
-from lqgfourier.contrast import contrast_curves
-from lqgfourier.report_figures import (
+from lqgfourier.evaluation import contrast_curves
+from lqgfourier.plotting import (
     movie_frames,
     plot_contrast_curves,
     plot_residual_panels,

@@ -13,8 +13,7 @@ import pytest
 import scipy.signal
 
 import lqgfourier as lf
-from lqgfourier import spectra
-from lqgfourier.spectra import ModePSD, Peak
+from lqgfourier.pfc import ModePSD, Peak
 
 DT = 5e-4
 
@@ -39,14 +38,14 @@ def _ar1(alphas: np.ndarray, n_frames: int, seed: int, *, s2: float = 2.0) -> np
 def test_ar1_density_integrates_to_variance(alpha: complex) -> None:
     # int S(nu) dnu over [-fs/2, fs/2) = s2 / (1 - |a|^2): the per-Hz convention.
     f = np.fft.fftfreq(2**20, d=DT)
-    s = spectra.ar1_psd(f, alpha, 3.0, dt=DT)
+    s = lf.pfc.ar1_psd(f, alpha, 3.0, dt=DT)
     np.testing.assert_allclose(s.sum() * (f[1] - f[0]), 3.0 / (1 - abs(alpha) ** 2), rtol=1e-6)
 
 
 def test_ar1_density_peaks_at_arg_alpha_with_numpy_sign() -> None:
     # a = |a| exp(+2 pi i nu0 dt) peaks at +nu0 Hz.
     f = np.linspace(-100, 100, 20001)
-    s = spectra.ar1_psd(f, 0.995 * np.exp(2j * np.pi * 37.5 * DT), 1.0, dt=DT)
+    s = lf.pfc.ar1_psd(f, 0.995 * np.exp(2j * np.pi * 37.5 * DT), 1.0, dt=DT)
     assert f[np.argmax(s)] == pytest.approx(37.5, abs=0.01)
 
 
@@ -73,7 +72,7 @@ def test_windowed_ar1_model_matches_direct_sum(window: str | tuple) -> None:
     freqs = np.array([-300.0, 0.0, 12.3, 40.0, 44.7, 990.0])
     for alpha in [0.97 * np.exp(2j * np.pi * 40 * DT), 0.9995 * np.exp(-0.2j), 0.95]:
         direct = _expected_periodogram_direct(freqs, alpha, 1.5, DT, win)
-        model = spectra.ar1_welch_psd(freqs, alpha, 1.5, dt=DT, nperseg=n, window=window)
+        model = lf.pfc.ar1_welch_psd(freqs, alpha, 1.5, dt=DT, nperseg=n, window=window)
         np.testing.assert_allclose(model, direct, rtol=1e-9)
 
 
@@ -81,7 +80,7 @@ def test_windowed_ar1_model_keeps_the_variance_on_the_welch_grid() -> None:
     # Parseval on the N-point grid: only the zero lag survives the sum over bins.
     f = np.fft.fftfreq(1024, d=DT)
     alpha = 0.9998 * np.exp(2j * np.pi * 31.3 * DT)
-    welch = spectra.ar1_welch_psd(f, alpha, 1.0, dt=DT, nperseg=1024)
+    welch = lf.pfc.ar1_welch_psd(f, alpha, 1.0, dt=DT, nperseg=1024)
     np.testing.assert_allclose(welch.sum() / (1024 * DT), 1 / (1 - abs(alpha) ** 2), rtol=1e-9)
 
 
@@ -91,7 +90,7 @@ def test_windowed_ar1_model_keeps_the_variance_on_the_welch_grid() -> None:
 def test_mode_psd_equals_scipy_welch_per_column() -> None:
     rng = np.random.default_rng(0)
     x = rng.normal(size=(3000, 5)) + 1j * rng.normal(size=(3000, 5))
-    psd = spectra.mode_psd(x, dt=DT, nperseg=256)
+    psd = lf.pfc.mode_psd(x, dt=DT, nperseg=256)
     for m in range(5):
         f, p = scipy.signal.welch(
             x[:, m],
@@ -111,9 +110,9 @@ def test_mode_psd_equals_scipy_welch_per_column() -> None:
 def test_mode_psd_chunks_give_the_same_result(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(1)
     x = (rng.normal(size=(2048, 40)) + 1j * rng.normal(size=(2048, 40))).astype(np.complex64)
-    whole = spectra.mode_psd(x, dt=DT, nperseg=256)
-    monkeypatch.setattr(spectra, "_PSD_CHUNK_BYTES", 1)  # one mode per welch call
-    chunked = spectra.mode_psd(x, dt=DT, nperseg=256)
+    whole = lf.pfc.mode_psd(x, dt=DT, nperseg=256)
+    monkeypatch.setattr(lf.pfc.psd, "_PSD_CHUNK_BYTES", 1)  # one mode per welch call
+    chunked = lf.pfc.mode_psd(x, dt=DT, nperseg=256)
     np.testing.assert_array_equal(whole.psd, chunked.psd)
 
 
@@ -121,7 +120,7 @@ def test_white_noise_density_is_variance_times_dt() -> None:
     # Complex white noise of variance 2 per frame: S = 2 dt per Hz at every frequency.
     rng = np.random.default_rng(2)
     x = rng.normal(size=(20_000, 16)) + 1j * rng.normal(size=(20_000, 16))
-    psd = spectra.mode_psd(x, dt=DT, nperseg=512)
+    psd = lf.pfc.mode_psd(x, dt=DT, nperseg=512)
     # 16 modes x 512 bins x ~70 dof: the grand mean is within 0.3 % (1 sigma ~0.06 %).
     assert psd.psd.mean() / DT == pytest.approx(2.0, rel=3e-3)
 
@@ -130,10 +129,10 @@ def test_welch_dof_matches_the_scatter_of_white_noise_bins() -> None:
     # A bin's estimate is S chi2(dof) / dof: its relative variance is 2 / dof.
     rng = np.random.default_rng(20)
     x = rng.normal(size=(20_000, 32)) + 1j * rng.normal(size=(20_000, 32))
-    psd = spectra.mode_psd(x, dt=DT, nperseg=512)
+    psd = lf.pfc.mode_psd(x, dt=DT, nperseg=512)
     rel_var = np.var(psd.psd / (2 * DT))
     assert psd.dof is not None
-    assert psd.dof == pytest.approx(spectra.welch_dof("hamming", 512, 256, 20_000))
+    assert psd.dof == pytest.approx(lf.pfc.welch_dof("hamming", 512, 256, 20_000))
     # 32 x 512 bins (adjacent bins correlated through the window): ~2 % scatter.
     assert rel_var == pytest.approx(2 / psd.dof, rel=0.08)
 
@@ -141,12 +140,12 @@ def test_welch_dof_matches_the_scatter_of_white_noise_bins() -> None:
 def test_welch_psd_of_ar1_matches_model_and_variance() -> None:
     alpha = 0.99 * np.exp(2j * np.pi * 50.0 * DT)
     x = _ar1(np.full(64, alpha), 10_000, seed=3)
-    psd = spectra.mode_psd(x, dt=DT)
+    psd = lf.pfc.mode_psd(x, dt=DT)
     var = 2.0 / (1 - abs(alpha) ** 2)
     # Sample variance of 64 series of 10 000 frames with a correlation time of ~100 frames:
     # relative sigma ~ sqrt((1 + r^2) / (1 - r^2) / (64 * 1e4)) ~ 1.2 %.
     np.testing.assert_allclose(psd.variance().mean(), var, rtol=0.05)
-    model = spectra.ar1_welch_psd(psd.freqs_hz, alpha, 2.0, dt=DT, nperseg=1024)
+    model = lf.pfc.ar1_welch_psd(psd.freqs_hz, alpha, 2.0, dt=DT, nperseg=1024)
     near = np.abs(psd.freqs_hz - 50.0) < 20
     # Mean over 64 modes of ~33-dof bins: sigma ~3 % per bin.
     np.testing.assert_allclose(psd.psd.mean(axis=0)[near], model[near], rtol=0.15)
@@ -160,7 +159,7 @@ def test_fit_recovers_known_ar1_parameters_and_sign() -> None:
     nus = rng.uniform(8.0, 80.0, 32) * rng.choice([-1, 1], 32)
     alphas = 0.998 * np.exp(2j * np.pi * nus * DT)
     x = _ar1(alphas, 10_000, seed=5)
-    fit = spectra.fit_peaks(spectra.mode_psd(x, dt=DT), include_dc=False, refine="curve_fit")
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd(x, dt=DT), include_dc=False, refine="curve_fit")
     assert fit.summary.n_failed == 0
     assert fit.status == ("fit",) * 32
     main = [max(p, key=lambda q: q.variance) for p in fit.peaks]
@@ -176,7 +175,7 @@ def test_fit_recovers_known_ar1_parameters_and_sign() -> None:
     assert np.median(ratio) == pytest.approx(1.0, abs=0.15)
     assert np.median([p.sigma2 for p in main]) == pytest.approx(2.0, rel=0.2)
     # The batched Levenberg-Marquardt (the default) reaches curve_fit's optimum.
-    batch = spectra.fit_peaks(spectra.mode_psd(x, dt=DT), include_dc=False)
+    batch = lf.pfc.fit_peaks(lf.pfc.mode_psd(x, dt=DT), include_dc=False)
     freq_batch = np.array([max(p, key=lambda q: q.variance).freq_hz for p in batch.peaks])
     np.testing.assert_allclose(freq_batch, freq, atol=1e-4)
 
@@ -190,11 +189,11 @@ def test_frozen_flow_peak_sits_at_the_design_wind_frequency() -> None:
     base = np.fft.fft2(rng.normal(size=(n, n))) * (gx**2 + gy**2 + 0.1) ** (-11 / 12)
     t = np.arange(4096)[:, None, None] * DT
     frames = np.fft.ifft2(base * np.exp(-2j * np.pi * (gx * vx + gy * vy) * t)).real
-    coeffs = lf.fourier.decompose(frames).reshape(len(t), n * n)
-    kk, ll = lf.fourier.mode_grid(n)
+    coeffs = lf.transforms.decompose(frames).reshape(len(t), n * n)
+    kk, ll = lf.transforms.mode_grid(n)
     modes = list(zip(kk.ravel().tolist(), ll.ravel().tolist(), strict=True))
-    fit = spectra.fit_peaks(spectra.mode_psd(coeffs, dt=DT, nperseg=512), modes=modes)
-    expected = lf.fourier.wind_frequency_hz(kk.ravel(), ll.ravel(), vx, vy, diameter)
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd(coeffs, dt=DT, nperseg=512), modes=modes)
+    expected = lf.transforms.wind_frequency_hz(kk.ravel(), ll.ravel(), vx, vy, diameter)
     checked = 0
     for (k, l), peaks, nu in zip(fit.modes, fit.peaks, expected, strict=True):
         if abs(nu) < 3 * 3.9 or abs(k) == n // 2 or abs(l) == n // 2:
@@ -208,7 +207,7 @@ def test_frozen_flow_peak_sits_at_the_design_wind_frequency() -> None:
 def test_two_separated_layers_are_both_found() -> None:
     a1, a2 = 0.998 * np.exp(2j * np.pi * 30 * DT), 0.998 * np.exp(2j * np.pi * -45 * DT)
     x = _ar1([a1], 10_000, seed=7)[:, 0] + 0.5 * _ar1([a2], 10_000, seed=8)[:, 0]
-    fit = spectra.fit_peaks(spectra.mode_psd(x[:, None], dt=DT), include_dc=False)
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd(x[:, None], dt=DT), include_dc=False)
     freqs = sorted(p.freq_hz for p in fit.peaks[0])
     assert len(freqs) == 2
     np.testing.assert_allclose(freqs, [-45, 30], atol=1.0)
@@ -217,7 +216,7 @@ def test_two_separated_layers_are_both_found() -> None:
 def test_peaks_near_dc_are_rejected_and_counted() -> None:
     # A layer at 0.6 Hz is within nu_min = 1.95 Hz of DC: the mode keeps the DC layer only.
     x = _ar1([0.999 * np.exp(2j * np.pi * 0.6 * DT)], 10_000, seed=9)
-    fit = spectra.fit_peaks(spectra.mode_psd(x, dt=DT))
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd(x, dt=DT))
     assert fit.status == ("dc-only",)
     assert [p.kind for p in fit.peaks[0]] == ["dc"]
     assert fit.summary.n_dc_only == 1 and fit.summary.n_peaks == 0
@@ -227,7 +226,7 @@ def test_shoulder_of_the_dc_peak_is_found() -> None:
     # A layer 2.5 bins from 0 Hz beside a stronger DC process shows only as a shoulder.
     dc = _ar1([0.999], 10_000, seed=10, s2=1.0)[:, 0]
     layer = _ar1([0.999 * np.exp(2j * np.pi * 4.9 * DT)], 10_000, seed=11, s2=0.5)[:, 0]
-    fit = spectra.fit_peaks(spectra.mode_psd((dc + layer)[:, None], dt=DT))
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd((dc + layer)[:, None], dt=DT))
     freqs = [p.freq_hz for p in fit.peaks[0] if p.kind == "fit"]
     assert len(freqs) == 1 and freqs[0] == pytest.approx(4.9, abs=1.0)
 
@@ -235,11 +234,11 @@ def test_shoulder_of_the_dc_peak_is_found() -> None:
 def test_failed_fit_is_counted_and_other_modes_still_fit() -> None:
     # Mode 0: a one-bin spike (its core has a single bin: nothing to fit). Mode 1: AR(1).
     x = _ar1([0.998 * np.exp(2j * np.pi * 40 * DT)], 10_000, seed=12)
-    good = spectra.mode_psd(x, dt=DT)
+    good = lf.pfc.mode_psd(x, dt=DT)
     spike = np.ones(good.psd.shape[1])
     spike[good.dc_index + 100] = 1e6
     psd = ModePSD(good.freqs_hz, np.vstack([spike, good.psd[0]]), DT, good.nperseg)
-    fit = spectra.fit_peaks(psd)
+    fit = lf.pfc.fit_peaks(psd)
     assert fit.summary.n_failed == 1
     assert fit.status == ("dc-only", "fit")
     assert fit.peaks[1][1].freq_hz == pytest.approx(40, abs=1.0)
@@ -247,19 +246,19 @@ def test_failed_fit_is_counted_and_other_modes_still_fit() -> None:
 
 def test_dc_layer_rules() -> None:
     x = _ar1([0.99 * np.exp(2j * np.pi * 40 * DT), 0.995], 10_000, seed=13)
-    psd = spectra.mode_psd(x, dt=DT)
-    study = spectra.fit_peaks(psd, dc_sigma2="max")
+    psd = lf.pfc.mode_psd(x, dt=DT)
+    study = lf.pfc.fit_peaks(psd, dc_sigma2="max")
     for m in range(2):
         dc = study.peaks[m][0]
         assert dc.kind == "dc" and dc.freq_hz == 0.0 and dc.alpha == 0.999
         # The study's rule, in the AR(1) unit P = S / dt.
         assert dc.sigma2 == pytest.approx(psd.psd[m].max() / DT)
-    matched = spectra.fit_peaks(psd, dc_sigma2="matched")
+    matched = lf.pfc.fit_peaks(psd, dc_sigma2="matched")
     dc = matched.peaks[0][0]
-    assert spectra.ar1_psd(0.0, dc.alpha, dc.sigma2, dt=DT) == pytest.approx(
+    assert lf.pfc.ar1_psd(0.0, dc.alpha, dc.sigma2, dt=DT) == pytest.approx(
         psd.psd[0, psd.dc_index]
     )
-    fitted = spectra.fit_peaks(psd, fit_dc=True)
+    fitted = lf.pfc.fit_peaks(psd, fit_dc=True)
     dc = fitted.peaks[1][0]
     assert fitted.summary.n_dc_failed == 0
     assert dc.alpha_abs == pytest.approx(0.995, abs=0.002)
@@ -271,7 +270,7 @@ def test_real_signal_gives_mirrored_peaks() -> None:
     rng = np.random.default_rng(14)
     t = np.arange(8192) * 1e-3
     x = np.sin(2 * np.pi * 29.0 * t + 0.3) + 0.05 * rng.normal(size=t.size)
-    fit = spectra.fit_peaks(spectra.mode_psd(x[:, None], dt=1e-3, nperseg=1024))
+    fit = lf.pfc.fit_peaks(lf.pfc.mode_psd(x[:, None], dt=1e-3, nperseg=1024))
     fitted = sorted((p for p in fit.peaks[0] if p.kind == "fit"), key=lambda p: p.freq_hz)
     assert len(fitted) == 2
     assert fitted[0].freq_hz == pytest.approx(-29.0, abs=0.3)
@@ -285,15 +284,15 @@ def test_mirror_of_the_hermitian_half_equals_fitting_every_mode() -> None:
     base = rng.normal(size=(4096 + n, n))
     frames = np.stack([base[t : t + n] for t in range(4096)])  # moves along -y
     frames = frames + 0.1 * rng.normal(size=frames.shape)
-    coeffs = lf.fourier.decompose(frames).reshape(4096, n * n)
-    kk, ll = lf.fourier.mode_grid(n)
+    coeffs = lf.transforms.decompose(frames).reshape(4096, n * n)
+    kk, ll = lf.transforms.mode_grid(n)
     modes = list(zip(kk.ravel().tolist(), ll.ravel().tolist(), strict=True))
-    psd = spectra.mode_psd(coeffs, dt=DT, nperseg=512)
-    full = spectra.fit_peaks(psd, modes=modes)
-    half = lf.fourier.hermitian_half(n).ravel()
+    psd = lf.pfc.mode_psd(coeffs, dt=DT, nperseg=512)
+    full = lf.pfc.fit_peaks(psd, modes=modes)
+    half = lf.transforms.hermitian_half(n).ravel()
     psd_half = ModePSD(psd.freqs_hz, psd.psd[half], DT, 512, psd.noverlap, psd.n_frames)
-    mirrored = spectra.mirror_peaks(
-        spectra.fit_peaks(psd_half, modes=[m for m, h in zip(modes, half, strict=True) if h]), n
+    mirrored = lf.pfc.mirror_peaks(
+        lf.pfc.fit_peaks(psd_half, modes=[m for m, h in zip(modes, half, strict=True) if h]), n
     )
     assert mirrored.modes == full.modes
     compared = 0
@@ -329,12 +328,10 @@ def test_noise_floor_estimate_is_unbiased_for_white_noise() -> None:
     noise = np.sqrt(noise_var / 2) * (
         rng.normal(size=signal.shape) + 1j * rng.normal(size=signal.shape)
     )
-    est = spectra.estimate_noise_var(spectra.mode_psd(signal + noise, dt=DT))
+    est = lf.pfc.estimate_noise_var(lf.pfc.mode_psd(signal + noise, dt=DT))
     # The median of 512 bins of ~33-dof estimates: sigma ~1.5 % per mode.
     np.testing.assert_allclose(est, noise_var, rtol=0.07)
-    mean_est = spectra.estimate_noise_var(
-        spectra.mode_psd(signal + noise, dt=DT), statistic="mean"
-    )
+    mean_est = lf.pfc.estimate_noise_var(lf.pfc.mode_psd(signal + noise, dt=DT), statistic="mean")
     np.testing.assert_allclose(mean_est, noise_var, rtol=0.07)
 
 
@@ -344,35 +341,35 @@ def test_noise_floor_estimate_is_unbiased_for_white_noise() -> None:
 def test_bad_inputs_raise() -> None:
     x = np.zeros((2048, 2), dtype=complex)
     with pytest.raises(ValueError, match="coeffs must be 2-D"):
-        spectra.mode_psd(x[:, 0], dt=DT)
+        lf.pfc.mode_psd(x[:, 0], dt=DT)
     with pytest.raises(ValueError, match="fewer than nperseg=1024"):
-        spectra.mode_psd(x[:1000], dt=DT)
+        lf.pfc.mode_psd(x[:1000], dt=DT)
     with pytest.raises(ValueError, match="noverlap must be < nperseg"):
-        spectra.mode_psd(x, dt=DT, nperseg=256, noverlap=256)
+        lf.pfc.mode_psd(x, dt=DT, nperseg=256, noverlap=256)
     with pytest.raises(ValueError, match="dt must be > 0"):
-        spectra.mode_psd(x, dt=0.0)
+        lf.pfc.mode_psd(x, dt=0.0)
     bad = x.copy()
     bad[5, 1] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        spectra.mode_psd(bad, dt=DT)
-    psd = spectra.mode_psd(x + 1.0, dt=DT, nperseg=256)
+        lf.pfc.mode_psd(bad, dt=DT)
+    psd = lf.pfc.mode_psd(x + 1.0, dt=DT, nperseg=256)
     with pytest.raises(ValueError, match="modes must give one"):
-        spectra.fit_peaks(psd, modes=[(0, 0)])
+        lf.pfc.fit_peaks(psd, modes=[(0, 0)])
     with pytest.raises(ValueError, match="alpha_range"):
-        spectra.fit_peaks(psd, alpha_range=(0.99, 0.9))
+        lf.pfc.fit_peaks(psd, alpha_range=(0.99, 0.9))
     with pytest.raises(ValueError, match="refine must be"):
-        spectra.fit_peaks(psd, refine="lsq")  # type: ignore[arg-type]
+        lf.pfc.fit_peaks(psd, refine="lsq")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="dc_sigma2"):
-        spectra.fit_peaks(psd, dc_sigma2="huge")  # type: ignore[arg-type]
+        lf.pfc.fit_peaks(psd, dc_sigma2="huge")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="psd must be a ModePSD"):
-        spectra.fit_peaks(x)  # type: ignore[arg-type]
+        lf.pfc.fit_peaks(x)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="band must satisfy"):
-        spectra.estimate_noise_var(psd, band=(0.6, 0.5))
+        lf.pfc.estimate_noise_var(psd, band=(0.6, 0.5))
     with pytest.raises(ValueError, match="alpha must satisfy"):
-        spectra.ar1_welch_psd(0.0, 1.0, 1.0, dt=DT, nperseg=64)
-    fit = spectra.fit_peaks(psd, modes=[(1, 0), (2, 0)])
+        lf.pfc.ar1_welch_psd(0.0, 1.0, 1.0, dt=DT, nperseg=64)
+    fit = lf.pfc.fit_peaks(psd, modes=[(1, 0), (2, 0)])
     with pytest.raises(ValueError, match="neither mode"):
-        spectra.mirror_peaks(fit, 4)
+        lf.pfc.mirror_peaks(fit, 4)
 
 
 def test_plot_psd_peaks_draws_the_fits_and_wind_lines() -> None:
@@ -385,8 +382,8 @@ def test_plot_psd_peaks_draws_the_fits_and_wind_lines() -> None:
 
     alphas = [0.998 * np.exp(2j * np.pi * 30 * DT), 0.998 * np.exp(2j * np.pi * -60 * DT)]
     x = _ar1(alphas, 8192, seed=21)
-    psd = spectra.mode_psd(x, dt=DT)
-    fit = spectra.fit_peaks(psd, modes=[(3, 1), (-2, 5)])
+    psd = lf.pfc.mode_psd(x, dt=DT)
+    fit = lf.pfc.fit_peaks(psd, modes=[(3, 1), (-2, 5)])
     fig, ax = plt.subplots()
     try:
         out = plot_psd_peaks(psd, fit, (3, 1), wind_hz=[30.0], ax=ax)

@@ -10,16 +10,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from lqgfourier import cli, experiments, sweeps
-from lqgfourier.experiments import RunSpec
-from lqgfourier.sweeps import (
+import lqgfourier as lf
+from lqgfourier import cli, experiments
+from lqgfourier.experiments import (
+    RunSpec,
     load_sweep_config,
-    plot_sweep,
     read_sweep_csv,
     run_sweep,
     sweep_config_from_dict,
     sweep_curves,
 )
+from lqgfourier.plotting import plot_sweep
 
 BASE = 'atmosphere = "single-14"\nn = 16\nn_train = 300\nn_test = 200\n'
 CONFIG = f"""
@@ -208,7 +209,10 @@ def test_serial_sweep_writes_one_row_per_run_and_resumes(tmp_path: Path) -> None
     assert [row["run_key"] for row in first.rows] == [s.key for s in config.specs]
     # Every run's row matches a direct run_one of its spec (timings aside).
     direct = [experiments.run_one(s) for s in config.specs]
-    as_read = [{k: sweeps._parse(k, sweeps._format(v)) for k, v in r.items()} for r in direct]
+    as_read = [
+        {k: lf.experiments.sweep._parse(k, lf.experiments.sweep._format(v)) for k, v in r.items()}
+        for r in direct
+    ]
     assert_same_rows(list(first.rows), as_read, rtol=1e-12)
     size = out.stat().st_size
     again = run_sweep(config, out_csv=out, executor="serial", progress=False)
@@ -241,7 +245,7 @@ def test_an_interrupt_keeps_every_finished_row(
 ) -> None:
     config = load_sweep_config(write(tmp_path, CONFIG))
     out = tmp_path / "sweep.csv"
-    real = sweeps.run_one
+    real = lf.experiments.run_one
     calls = []
 
     def interrupted_on_third(spec: RunSpec, **kwargs: Any) -> dict[str, Any]:
@@ -250,13 +254,13 @@ def test_an_interrupt_keeps_every_finished_row(
             raise KeyboardInterrupt
         return real(spec, **kwargs)
 
-    monkeypatch.setattr(sweeps, "run_one", interrupted_on_third)
+    monkeypatch.setattr(lf.experiments.sweep, "run_one", interrupted_on_third)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(config, out_csv=out, executor="serial", progress=False)
     rows = read_sweep_csv(out)
     assert [row["run_key"] for row in rows] == calls[:2]
     assert all(row["status"] == "ok" for row in rows)
-    monkeypatch.setattr(sweeps, "run_one", real)
+    monkeypatch.setattr(lf.experiments.sweep, "run_one", real)
     resumed = run_sweep(config, out_csv=out, executor="serial", progress=False)
     assert (resumed.n_skipped, resumed.n_done, len(resumed.rows)) == (2, 2, 4)
 
@@ -266,7 +270,7 @@ def test_ctrl_c_during_a_process_pool_sweep_keeps_the_written_rows(
 ) -> None:
     config = load_sweep_config(write(tmp_path, CONFIG))
     out = tmp_path / "sweep.csv"
-    real_write = sweeps._CsvLog.write
+    real_write = lf.experiments.sweep._CsvLog.write
     written = []
 
     def write_then_interrupt(self: Any, row: dict[str, Any]) -> None:
@@ -275,7 +279,7 @@ def test_ctrl_c_during_a_process_pool_sweep_keeps_the_written_rows(
         if len(written) == 2:
             raise KeyboardInterrupt  # Ctrl-C in the main process, runs still pending
 
-    monkeypatch.setattr(sweeps._CsvLog, "write", write_then_interrupt)
+    monkeypatch.setattr(lf.experiments.sweep._CsvLog, "write", write_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(config, out_csv=out, executor="process", n_workers=2, progress=False)
     assert [row["run_key"] for row in read_sweep_csv(out)] == written
@@ -285,7 +289,7 @@ def test_cli_interrupt_exits_130_and_says_how_to_resume(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     path = write(tmp_path, CONFIG)
-    real = sweeps.run_one
+    real = lf.experiments.run_one
     calls = []
 
     def interrupted(spec: RunSpec, **kwargs: Any) -> dict[str, Any]:
@@ -294,13 +298,13 @@ def test_cli_interrupt_exits_130_and_says_how_to_resume(
             raise KeyboardInterrupt
         return real(spec, **kwargs)
 
-    monkeypatch.setattr(sweeps, "run_one", interrupted)
-    original = sweeps.run_sweep
+    monkeypatch.setattr(lf.experiments.sweep, "run_one", interrupted)
+    original = lf.experiments.run_sweep
 
     def serial(*args: Any, **kwargs: Any) -> Any:
         return original(*args, **{**kwargs, "executor": "serial"})
 
-    monkeypatch.setattr(sweeps, "run_sweep", serial)
+    monkeypatch.setattr(lf.experiments.sweep, "run_sweep", serial)
     code = cli.main(["sweep", str(path), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == cli.EXIT_INTERRUPTED

@@ -65,13 +65,13 @@ def main() -> None:
     n_frames = 8192
     frames = np.stack([shifted(screen, VX * DT * t, VY * DT * t) for t in range(n_frames)])
     frames += 1e-3 * rng.normal(size=frames.shape)  # a noise floor for the log plot
-    coeffs = lf.fourier.decompose(frames)  # coeffs[t, l % N, k % N], numpy's sign
+    coeffs = lf.transforms.decompose(frames)  # coeffs[t, l % N, k % N], numpy's sign
     k, l = MODE
     series = {
         f"mode (k, l) = ({k}, {l})": coeffs[:, l % N, k % N],
         f"conjugate (-k, -l) = ({-k}, {-l})": coeffs[:, -l % N, -k % N],
     }
-    nu = float(lf.fourier.wind_frequency_hz(k, l, VX, VY, D))
+    nu = float(lf.transforms.wind_frequency_hz(k, l, VX, VY, D))
 
     fig, axes = plt.subplots(1, 3, figsize=(12.5, 3.9), constrained_layout=True)
     # The darkest feature (away from the edges the shift would wrap it over), and the

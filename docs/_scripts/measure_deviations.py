@@ -39,8 +39,7 @@ import scipy.linalg
 from _provenance import source_state
 
 import lqgfourier as lf
-from lqgfourier import statespace as ss
-from lqgfourier.edge import edge_transform
+from lqgfourier.transforms import edge_transform
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated"
@@ -110,13 +109,13 @@ def dc_and_edge() -> str:
     return list_table(header, rows, "16 24 20 20 20")
 
 
-def spectral_radius(model: ss.StateSpaceModel, gain: np.ndarray) -> float:
+def spectral_radius(model: lf.kalman.StateSpaceModel, gain: np.ndarray) -> float:
     """Largest pole modulus of the filter ``x(t|t) = (I - K C) A x(t-1|t-1) + K y(t)``."""
     f = (np.eye(model.A.shape[0]) - gain @ model.C) @ model.A
     return float(np.max(np.abs(np.linalg.eigvals(f))))
 
 
-def stein_lag_error(model: ss.StateSpaceModel, gain: np.ndarray) -> float:
+def stein_lag_error(model: lf.kalman.StateSpaceModel, gain: np.ndarray) -> float:
     """Exact steady-state ``E|phi(t + lag) - C A^lag x(t|t)|^2`` of any gain ``K``.
 
     ``inf`` when the filter is unstable (its error then grows without bound).
@@ -136,7 +135,9 @@ def stein_lag_error(model: ss.StateSpaceModel, gain: np.ndarray) -> float:
     return float(np.real(h @ sigma @ h.conj().T + future).item())
 
 
-def simulated_lag_error(model: ss.StateSpaceModel, gain: np.ndarray, n: int = 50_000) -> float:
+def simulated_lag_error(
+    model: lf.kalman.StateSpaceModel, gain: np.ndarray, n: int = 50_000
+) -> float:
     """The same error measured on a simulated series (seeded), or inf if it diverges."""
     rng = np.random.default_rng(0)
     a, c, q, r = model.A, model.C, model.Q, float(np.real(model.R))
@@ -162,11 +163,11 @@ def simulated_lag_error(model: ss.StateSpaceModel, gain: np.ndarray, n: int = 50
 
 def dare_transpose() -> str:
     dt = 5e-4
-    layer = ss.layer_model(
+    layer = lf.kalman.layer_model(
         [0.999, 0.995 * np.exp(2j * np.pi * 40.0 * dt)], [0.02, 1.0], noise_var=0.05, dt=dt
     )
-    model = ss.reduced_model(layer, lag=LAG)
-    right = ss.steady_state_gain(model.A, model.C, model.Q, model.R)
+    model = lf.kalman.reduced_model(layer, lag=LAG)
+    right = lf.kalman.steady_state_gain(model.A, model.C, model.Q, model.R)
     # The study's call: the plain transpose where the filtering dual needs A^H, C^H.
     p_study = scipy.linalg.solve_discrete_are(
         model.A.T, model.C.T, model.Q, np.array([[float(np.real(model.R))]])

@@ -2,28 +2,31 @@
 
 Predictive Fourier control (PFC) and empirical orthogonal functions (EOF) side by side,
 with integrators as baselines, replayed causally on simulated turbulence or telemetry and
-analysed in the frequency domain. See DESIGN.md for the conventions (units, axes, wind
-sign, Fourier sign, lag and causality).
+analysed in the frequency domain. The conventions (units, axes, wind sign, Fourier sign,
+lag and causality) are in ``docs/conventions.rst``; the layout is in
+``docs/organisation.rst``.
 """
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
 from . import (
+    analysis,
     atmosphere,
-    contrast,
-    edge,
-    fourier,
+    core,
+    eof,
+    evaluation,
+    experiments,
     io,
     kalman,
-    noise,
-    regression,
-    report,
-    report_figures,
-    spectra,
-    statespace,
+    pfc,
+    plotting,
+    predictors,
+    reporting,
     telemetry,
-    wind,
+    transforms,
 )
+from ._compat import install as _install_aliases
 from .analysis import (
     ClosedLoop,
     FrequencyResponse,
@@ -39,30 +42,48 @@ from .analysis import (
     stability_margins,
     wind_rejection_map,
 )
-from .bounds import ModeBound, bound_columns, mode_prediction_bound, prediction_bound
-from .closed_loop_replay import replay_closed_loop
-from .contrast import (
+from .core.data import DataSet, Modes, Screens, circular_mask, require_frames
+from .core.metrics import modal_rms, residual_rms, strehl
+from .evaluation.bounds import ModeBound, bound_columns, mode_prediction_bound, prediction_bound
+from .evaluation.closed_loop import replay_closed_loop
+from .evaluation.contrast import (
     ContrastCurve,
     CoronagraphImage,
     contrast_curve,
     contrast_curves,
     coronagraph_image,
 )
-from .data import DataSet, Modes, Screens, circular_mask, require_frames
-from .eof_training import TrainingCurve, eof_training_curve, plot_training_curve
-from .metrics import modal_rms, residual_rms, strehl
-from .noise import add_wfs_noise
-from .predictors import BasePredictor, Integrator, NotFittedError, Predictor
-from .predictors.eof import EOF
-from .predictors.leaky import LeakyIntegrator
-from .predictors.pfc import PFC, PFCFitSummary
-from .replay import ReplayResult, ReplaySummary, replay, score
-from .report import Report, ReportPaths
+from .evaluation.noise import add_wfs_noise
+from .evaluation.replay import ReplayResult, ReplaySummary, replay, score
+from .experiments.learning_curve import TrainingCurve, eof_training_curve
+from .pfc.summary import PFCFitSummary
+from .plotting.training import plot_training_curve
+from .predictors import (
+    EOF,
+    PFC,
+    BasePredictor,
+    Integrator,
+    LeakyIntegrator,
+    NotFittedError,
+    Predictor,
+)
+from .reporting.report import Report, ReportPaths
 
 try:
     __version__ = version("lqgfourier")
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0+unknown"
+
+_ALIASES = _install_aliases(__name__)
+
+
+def __getattr__(name: str) -> Any:
+    # Old flat module paths (lf.spectra, lf.fourier, ...) for one release: their
+    # attributes warn with the new location (see _compat).
+    if name in _ALIASES:
+        return _ALIASES[name]
+    raise AttributeError(f"module 'lqgfourier' has no attribute {name!r}")
+
 
 __all__ = [
     "EOF",
@@ -91,42 +112,42 @@ __all__ = [
     "TrainingCurve",
     "__version__",
     "add_wfs_noise",
+    "analysis",
     "atmosphere",
     "bound_columns",
     "circular_mask",
     "closed_loop",
-    "contrast",
     "contrast_curve",
     "contrast_curves",
+    "core",
     "coronagraph_image",
-    "edge",
+    "eof",
     "eof_training_curve",
-    "fourier",
+    "evaluation",
+    "experiments",
     "frequency_response",
     "io",
     "kalman",
     "margin_map",
     "modal_rms",
     "mode_prediction_bound",
-    "noise",
     "noise_transfer",
+    "pfc",
     "plot_training_curve",
+    "plotting",
     "prediction_bound",
-    "regression",
+    "predictors",
     "rejection",
     "rejection_map",
     "replay",
     "replay_closed_loop",
-    "report",
-    "report_figures",
+    "reporting",
     "require_frames",
     "residual_rms",
     "score",
-    "spectra",
     "stability_margins",
-    "statespace",
     "strehl",
     "telemetry",
-    "wind",
+    "transforms",
     "wind_rejection_map",
 ]

@@ -18,15 +18,18 @@ from typing import TYPE_CHECKING, Any, Protocol, Self, runtime_checkable
 
 import numpy as np
 
-from .._validation import check_int
-from ..data import DataSet, Modes, Screens
+from ..core.data import DataSet, Modes, Screens
+from ..core.validation import check_int
 
 if TYPE_CHECKING:
     import control
 
 __all__ = ["BasePredictor", "ModeLike", "NotFittedError", "Predictor"]
 
+
 ModeLike = tuple[int, int] | int
+
+
 """A Fourier mode ``(k, l)`` for :class:`Screens`, a column index for :class:`Modes`."""
 
 
@@ -69,6 +72,9 @@ class BasePredictor:
     """
 
     lag: int
+
+    def __init__(self, *, lag: int = 2) -> None:
+        self.lag = lag
 
     # -- scikit-learn style parameter handling -------------------------------------
     @classmethod
@@ -157,7 +163,7 @@ class BasePredictor:
             return index
         if not (isinstance(mode, tuple) and len(mode) == 2):
             raise ValueError(f"mode must be a Fourier mode (k, l) for Screens data, got {mode!r}")
-        from ..fourier import fft_position
+        from ..transforms.fourier import fft_position
 
         fft_position(mode[0], mode[1], self.frame_shape_[0])
         return (int(mode[0]), int(mode[1]))

@@ -21,19 +21,13 @@ from typing import TYPE_CHECKING, Any, Literal, Self
 
 import numpy as np
 
-from .._validation import check_int, check_positive
-from ..data import DataSet, Screens
-from ..regression import (
-    DEFAULT_CHUNK,
-    CvxpyRidge,
-    history_normal_equations,
-    local_normal_equations,
-    neighbor_indices,
-    regularisation,
-    solve_ridge,
-    solve_ridge_batched,
-    square_tiles,
-)
+from ..core.data import DataSet, Screens
+from ..core.validation import check_int, check_positive
+from ..eof.cvxpy_form import CvxpyRidge
+from ..eof.geometry import neighbor_indices, square_tiles
+from ..eof.normal_equations import history_normal_equations, local_normal_equations
+from ..eof.products import DEFAULT_CHUNK
+from ..eof.ridge import regularisation, solve_ridge, solve_ridge_batched
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -42,9 +36,12 @@ if TYPE_CHECKING:
 
 __all__ = ["EOF"]
 
+
 # Above this many unknowns the cvxpy formulation is refused (it would take minutes to
 # hours and tens of GB); the closed form does the same problem in seconds.
 _CVXPY_MAX_VARIABLES = 200_000
+
+
 # frequency_response_matrix refuses to allocate more complex values than this (1.6 GB).
 _MAX_RESPONSE_ELEMENTS = 100_000_000
 

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Self
 
 import numpy as np
 
-from ..data import DataSet
+from ..core.data import DataSet
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:

@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Self
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
 
-from .._validation import check_positive
-from ..data import DataSet
+from ..core.data import DataSet
+from ..core.validation import check_positive
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:

@@ -47,20 +47,34 @@ References
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 
-from .. import spectra
-from .._validation import check_int, check_positive
-from ..data import DataSet, Modes, Screens, require_frames
-from ..edge import EDGE_METHODS, EdgeTransform, edge_transform
-from ..kalman import bank_from_gains, mode_state_space, mode_transfer_function
-from ..statespace import steady_state_gains
+from ..core.data import DataSet, Modes, Screens, require_frames
+from ..core.validation import check_int, check_positive
+from ..kalman.filter_bank import bank_from_gains
+from ..kalman.gains import steady_state_gains
+from ..kalman.transfer import mode_state_space, mode_transfer_function
+from ..pfc.assembly import _all_cells, _noise_gain, _padded_layers
+from ..pfc.cutoff import (
+    _CUTOFF_SCORED,
+    _CUTOFF_WARMUP,
+    LAYER_CUTOFFS,
+    _choose_cutoff,
+    _replace_rows,
+)
+from ..pfc.layer_model import _MIN_LAYER_SHARE, _add_missing_layers, _layer_model, _prune_to_layers
+from ..pfc.layer_terms import fill_unresolved
+from ..pfc.noise_floor import estimate_noise_var
+from ..pfc.peak_fitting import fit_peaks
+from ..pfc.peaks import Peak
+from ..pfc.psd import mode_psd
+from ..pfc.summary import PFCFitSummary
+from ..pfc.wind import identify_layers
+from ..transforms.edge import EDGE_METHODS, EdgeTransform, edge_transform
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -68,113 +82,19 @@ if TYPE_CHECKING:
 
 __all__ = ["LAYER_CUTOFFS", "PFC", "PFCFitSummary"]
 
-# Layers carrying less of the fitted peak power than this are not added to modes that
-# miss them (the vote also returns weak spurious "layers"; the weakest real layer of the
-# Maunakea profile measured 0.25 %, the strongest spurious one of single-14 0.19 %).
-_MIN_LAYER_SHARE = 2e-3
+
 # Frames per block when transforming training screens: bounds the temporaries.
 _FRAME_BLOCK = 512
+
+
 # Frames per chunk of predict(): the transform, filter and inverse of one chunk stay in
 # the L2 cache (measured faster than 512-frame chunks).
 _PREDICT_CHUNK = 32
+
+
 # Frames per block whose edge sources (a matrix product) predict() computes at once: large
 # products amortise OpenBLAS's thread stalls (see EdgeTransform.edge_sources).
 _SOURCE_BLOCK = 1024
-# Cutoffs (fractions of the screen's Nyquist frequency) that layer_cutoff="auto" compares.
-LAYER_CUTOFFS: tuple[float, ...] = (0.0, 1 / 6, 1 / 3, 1 / 2, 2 / 3)
-# Training frames at the end of the set on which "auto" scores them, after a warm-up that
-# lets the filters forget their zero start (the nearly undamped layer terms take ~100
-# frames); shorter sets use their last 80 % after a warm-up of 20 %.
-_CUTOFF_SCORED = 2000
-_CUTOFF_WARMUP = 500
-# A layer cutoff must beat the PSD fits (cutoff 0) by more than this relative margin on
-# that score. The score is in-sample for the layer velocities, and the layer-only model is
-# only as good as they are: on a 16 x 16 two-layer frozen flow with nperseg=256 (7.8 Hz
-# resolution, velocities off by up to 0.65 m/s, the weaker layer's share lost) cutoff 1/6
-# scored 1.4 % better than 0 on the training tail but replayed 8 % worse; where the layers
-# are well identified the gain was 8 % to 32 % (examples in PFC's layer_cutoff).
-_CUTOFF_MARGIN = 0.02
-
-
-@dataclass(frozen=True)
-class PFCFitSummary:
-    """What :meth:`PFC.fit` did, in counts and seconds.
-
-    Attributes
-    ----------
-    n_modes : int
-        Modes fitted (one per conjugate pair for Screens).
-    n_fitted : int
-        Modes with at least one fitted PSD peak.
-    n_dc_only : int
-        Modes left with the DC model only (no usable peak, no wind layer term).
-    n_wind_assigned : int
-        Modes without a fitted peak that took their terms from the wind layers.
-    n_wind_terms : int
-        AR(1) terms taken from the wind layers over all modes (those of
-        ``n_wind_assigned`` and the layers missing from other modes' fitted peaks).
-    n_peaks : int
-        Fitted PSD peaks over all modes.
-    n_failed_fits : int
-        Candidate peaks whose AR(1) fit failed (dropped, see
-        :class:`lqgfourier.spectra.FitSummary`).
-    n_layers_max : int
-        Largest number of AR(1) terms of a mode (the DC term included).
-    n_dare_fallback : int
-        Modes whose DARE was solved one by one after the batched solver.
-    n_direct : int
-        Modes filtered with the direct update (ill-conditioned modal form).
-    n_layer_model : int
-        Modes below the layer cutoff whose filter uses the layer-only model
-        (:func:`lqgfourier.wind.layer_model_peaks`) instead of their PSD fit.
-    layer_cutoff : float
-        The cutoff used (chosen by ``layer_cutoff="auto"``), a fraction of Nyquist.
-    cutoff_rms_nm : dict of float to float
-        For ``"auto"``: mean pupil RMS (nm, piston removed) of the training residual at
-        each cutoff of :data:`LAYER_CUTOFFS`; empty otherwise.
-    noise_var_median : float
-        Median measurement-noise variance over modes, in the coefficient unit squared.
-    edge : str
-        Edge handling (``"modes"`` for Modes data).
-    grid_size : int
-        Side of the periodic grid of the modes (0 for Modes data).
-    peak_summary : lqgfourier.spectra.FitSummary
-        The peak fitter's own counts.
-    timings_s : dict of str to float
-        Wall time of each stage.
-    """
-
-    n_modes: int
-    n_fitted: int
-    n_dc_only: int
-    n_wind_assigned: int
-    n_wind_terms: int
-    n_peaks: int
-    n_failed_fits: int
-    n_layers_max: int
-    n_dare_fallback: int
-    n_direct: int
-    n_layer_model: int
-    layer_cutoff: float
-    cutoff_rms_nm: dict[float, float]
-    noise_var_median: float
-    edge: str
-    grid_size: int
-    peak_summary: spectra.FitSummary
-    timings_s: dict[str, float] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        total = sum(self.timings_s.values())
-        return (
-            f"PFC fit of {self.n_modes} modes ({self.edge}, grid {self.grid_size}): "
-            f"{self.n_fitted} with fitted peaks, {self.n_wind_assigned} from the wind layers "
-            f"only, {self.n_dc_only} DC only, {self.n_layer_model} on the layer-only model "
-            f"(cutoff {self.layer_cutoff:.3g} of Nyquist); "
-            f"{self.n_peaks} fitted peaks, "
-            f"{self.n_wind_terms} wind-layer terms, {self.n_failed_fits} failed fits; up to "
-            f"{self.n_layers_max} AR(1) terms per mode; "
-            f"{self.n_dare_fallback} DARE fallbacks; {total:.1f} s"
-        )
 
 
 class PFC(BasePredictor):
@@ -455,7 +375,7 @@ class PFC(BasePredictor):
         timings["transform"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
-        psd = spectra.mode_psd(coeffs, dt=data.dt, nperseg=nperseg)
+        psd = mode_psd(coeffs, dt=data.dt, nperseg=nperseg)
         # Modes that may take the layer-only model, and (for layer_cutoff="auto") the end of
         # the training series, on which the cutoff is chosen by the filters' residual.
         auto = self.layer_cutoff == "auto"
@@ -471,7 +391,7 @@ class PFC(BasePredictor):
         timings["psd"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
-        fit = spectra.fit_peaks(
+        fit = fit_peaks(
             psd,
             modes=modes,
             max_peaks=int(self.max_peaks),
@@ -485,16 +405,14 @@ class PFC(BasePredictor):
         clock = time.perf_counter()
         layers: tuple[Any, ...] = ()
         shares = np.zeros(0)
-        model: tuple[tuple[spectra.Peak, ...], ...] = ()
+        model: tuple[tuple[Peak, ...], ...] = ()
         n_layer_model = 0
         if transform is not None and self.wind:
-            from .. import wind
-
             diameter = transform.grid_diameter_m
-            layers = tuple(wind.identify_layers(fit, diameter=diameter, n=transform.size))
+            layers = tuple(identify_layers(fit, diameter=diameter, n=transform.size))
             if self.prune and layers:
                 fit = _prune_to_layers(fit, layers, diameter, float(self.prune_hz))
-            fit = wind.fill_unresolved(fit, layers, diameter=diameter, variance=psd.variance())
+            fit = fill_unresolved(fit, layers, diameter=diameter, variance=psd.variance())
             fit = _add_missing_layers(
                 fit, layers, diameter, variance=psd.variance(), min_share=_MIN_LAYER_SHARE
             )
@@ -510,7 +428,7 @@ class PFC(BasePredictor):
 
         clock = time.perf_counter()
         if self.noise_var == "auto":
-            noise = np.asarray(spectra.estimate_noise_var(psd), dtype=float)
+            noise = np.asarray(estimate_noise_var(psd), dtype=float)
         elif transform is not None:
             noise = float(self.noise_var) * _noise_gain(transform)
         else:
@@ -816,201 +734,3 @@ class PFC(BasePredictor):
         gain = self.bank_.gain[cell]
         keep = (alpha != 0) | (gain != 0)
         return alpha[keep], gain[keep], conjugate
-
-
-def _layer_model(
-    fit: spectra.PeakFit,
-    layers: tuple[Any, ...],
-    transform: EdgeTransform,
-    candidates: np.ndarray,
-    *,
-    variance: np.ndarray,
-    radius: float,
-) -> tuple[np.ndarray, tuple[tuple[spectra.Peak, ...], ...]]:
-    """Shares of ``layers`` and the layer-only terms of the modes ``candidates``.
-
-    Layers below :data:`_MIN_LAYER_SHARE` of the vote's power are left out (share 0), as
-    in :func:`_add_missing_layers`. No terms (an empty tuple) without a usable layer.
-    """
-    from .. import wind
-
-    shares = np.zeros(len(layers))
-    strong = [i for i, layer in enumerate(layers) if layer.power_share >= _MIN_LAYER_SHARE]
-    if not strong or candidates.size == 0:
-        return shares, ()
-    diameter = transform.grid_diameter_m
-    chosen = [layers[i] for i in strong]
-    shares[strong] = wind.layer_shares(fit, chosen, diameter=diameter, n=transform.size)
-    model = wind.layer_model_peaks(
-        chosen,
-        [fit.modes[i] for i in candidates],
-        diameter=diameter,
-        dt=fit.dt,
-        shares=shares[strong],
-        variance=np.asarray(variance)[candidates],
-        radius=radius,
-    )
-    return shares, model
-
-
-def _replace_rows(
-    base: tuple[np.ndarray, np.ndarray], new: tuple[np.ndarray, np.ndarray], rows: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``base`` (alpha, gain) of shape (M, L) with ``rows`` replaced by ``new`` (R, L')."""
-    width = max(base[0].shape[1], new[0].shape[1])
-    out = []
-    for old, repl in zip(base, new, strict=True):
-        arr = np.zeros((old.shape[0], width), dtype=complex)
-        arr[:, : old.shape[1]] = old
-        arr[rows] = 0.0
-        arr[rows, : repl.shape[1]] = repl
-        out.append(arr)
-    return out[0], out[1]
-
-
-def _choose_cutoff(
-    transform: EdgeTransform,
-    tail: np.ndarray,
-    fitted: tuple[np.ndarray, np.ndarray],
-    layer: tuple[np.ndarray, np.ndarray],
-    candidates: np.ndarray,
-    radius: np.ndarray,
-    *,
-    lag: int,
-) -> tuple[float, dict[float, float]]:
-    """The cutoff of :data:`LAYER_CUTOFFS` whose filter predicts the end of the training
-    set best, by the pupil RMS of the residual screens (piston removed); 0 unless the best
-    beats it by more than :data:`_CUTOFF_MARGIN`.
-
-    The residual of each coefficient is that of the filter it would get (``fitted``:
-    (alpha, gain) of every unique mode from its PSD fit; ``layer``: of the ``candidates``
-    from the layer-only model), so both filters run once over ``tail`` (T, M) and each
-    cutoff costs one inverse transform. The score is taken on the screens, not on the
-    coefficients: the padded grid's coefficients also carry the extension outside the
-    pupil, whose error does not count (measured on single-14: the layer-only model had the
-    larger coefficient error on 1475 of its 1603 modes, but 3.6x less RMS in the pupil).
-    """
-    from ..metrics import residual_rms
-
-    n_frames = tail.shape[0]
-    warmup = min(_CUTOFF_WARMUP, n_frames // 5)
-    dtype = np.complex64 if tail.dtype == np.complex64 else np.complex128
-    pred = bank_from_gains(*fitted, lag=lag).run(tail, dtype=dtype)
-    error = tail[warmup + lag :] - pred[warmup : n_frames - lag]
-    pred = bank_from_gains(*layer, lag=lag).run(tail[:, candidates], dtype=dtype)
-    layer_error = tail[warmup + lag :, candidates] - pred[warmup : n_frames - lag]
-    del pred
-    unique = transform.unique_cells().ravel()
-    position = np.full(unique.size, -1)
-    position[unique] = np.arange(int(unique.sum()))
-    source = position[transform.partner_cells()]
-    scores: dict[float, float] = {}
-    for cutoff in LAYER_CUTOFFS:
-        use = radius[candidates] < cutoff * transform.size / 2
-        trial = error.copy()
-        trial[:, candidates[use]] = layer_error[:, use]
-        cells = trial[:, source]
-        cells[:, ~unique] = np.conj(cells[:, ~unique])
-        screens = transform.inverse(cells.reshape(-1, *transform.coeff_shape))
-        scores[float(cutoff)] = float(np.mean(residual_rms(screens, transform.pupil)))
-    best = min(scores, key=lambda c: (scores[c], c))
-    if scores[0.0] <= (1.0 + _CUTOFF_MARGIN) * scores[best]:
-        best = 0.0
-    return best, scores
-
-
-def _noise_gain(transform: EdgeTransform) -> np.ndarray:
-    """Variance on each unique coefficient of unit white noise on every pupil pixel."""
-    n = transform.n
-    pupil = np.flatnonzero(transform.pupil)
-    cells = np.flatnonzero(transform.unique_cells())
-    total = np.zeros(cells.size)
-    for start in range(0, pupil.size, 256):
-        chunk = pupil[start : start + 256]
-        impulses = np.zeros((chunk.size, n * n), dtype=transform.dtype)
-        impulses[np.arange(chunk.size), chunk] = 1.0
-        coeffs = transform.forward(impulses.reshape(-1, n, n)).reshape(chunk.size, -1)
-        total += np.sum(np.abs(coeffs[:, cells].astype(complex)) ** 2, axis=0)
-    return total
-
-
-def _padded_layers(
-    peaks: tuple[tuple[spectra.Peak, ...], ...],
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-mode AR(1) coefficients and variances, zero-padded to ``(M, L_max)``."""
-    width = max(1, max((len(p) for p in peaks), default=1))
-    alpha = np.zeros((len(peaks), width), dtype=complex)
-    sigma2 = np.zeros((len(peaks), width))
-    for m, layers in enumerate(peaks):
-        for j, peak in enumerate(layers):
-            alpha[m, j] = peak.alpha
-            sigma2[m, j] = peak.sigma2
-    return alpha, sigma2
-
-
-def _all_cells(
-    transform: EdgeTransform, alpha: np.ndarray, gain: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Expand the unique modes' filters to every rfft2 cell (partners conjugated)."""
-    unique = transform.unique_cells().ravel()
-    position = np.full(unique.size, -1)
-    position[unique] = np.arange(int(unique.sum()))
-    source = position[transform.partner_cells()]
-    alpha, gain = alpha[source], gain[source]
-    alpha[~unique] = np.conj(alpha[~unique])
-    gain[~unique] = np.conj(gain[~unique])
-    return alpha, gain
-
-
-def _prune_to_layers(
-    fit: spectra.PeakFit, layers: tuple[Any, ...], diameter: float, tolerance_hz: float
-) -> spectra.PeakFit:
-    """Keep only the fitted peaks within ``tolerance_hz`` of some layer's frequency."""
-    peaks = []
-    status = []
-    for (k, l), mode_peaks in zip(fit.modes, fit.peaks, strict=True):
-        nus = np.array([layer.frequency_hz(k, l, diameter) for layer in layers], dtype=float)
-        kept = tuple(
-            p
-            for p in mode_peaks
-            if p.kind != "fit" or np.min(np.abs(nus - p.freq_hz)) <= tolerance_hz
-        )
-        peaks.append(kept)
-        status.append("fit" if any(p.kind == "fit" for p in kept) else "dc-only")
-    return dataclasses.replace(fit, peaks=tuple(peaks), status=tuple(status))
-
-
-def _add_missing_layers(
-    fit: spectra.PeakFit,
-    layers: tuple[Any, ...],
-    diameter: float,
-    *,
-    variance: np.ndarray,
-    min_share: float,
-) -> spectra.PeakFit:
-    """Add a layer term to every mode where no peak lies within the resolution of it.
-
-    A mode's PSD often shows only some of the layers (peaks merged with others or with DC,
-    or too weak to pass the prominence test). Each missing layer gets the term of
-    :func:`lqgfourier.wind.layer_peaks` (the layer's ``|a|`` and its share of the mode's
-    variance). On the Maunakea profile this took PFC from 0.51x to 0.41x the
-    quasi-integrator; single-layer atmospheres are unchanged.
-    """
-    from .. import wind
-
-    strong = [layer for layer in layers if layer.power_share >= min_share]
-    if not strong:
-        return fit
-    extra = wind.layer_peaks(
-        strong, list(fit.modes), diameter=diameter, dt=fit.dt, variance=variance
-    )
-    peaks = []
-    for mode_peaks, candidates in zip(fit.peaks, extra, strict=True):
-        have = np.array([p.freq_hz for p in mode_peaks if p.kind != "dc"])
-        added = tuple(
-            p
-            for p in candidates
-            if have.size == 0 or np.min(np.abs(have - p.freq_hz)) >= fit.resolution_hz
-        )
-        peaks.append(mode_peaks + added)
-    return dataclasses.replace(fit, peaks=tuple(peaks))

@@ -1,0 +1,19 @@
+"""Simulated turbulence: profiles, the von Karman structure function, hcipy screens and
+their cache.
+"""
+
+from .cache import cache_dir
+from .profiles import MAUNAKEA, PRESETS, CacheWarning, Layer, profile
+from .simulate import simulate
+from .structure import von_karman_structure_function
+
+__all__ = [
+    "MAUNAKEA",
+    "PRESETS",
+    "CacheWarning",
+    "Layer",
+    "cache_dir",
+    "profile",
+    "simulate",
+    "von_karman_structure_function",
+]

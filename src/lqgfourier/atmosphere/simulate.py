@@ -1,0 +1,209 @@
+"""Frozen-flow phase screens from hcipy's infinite atmospheric layers."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io as lfio
+from ..core.data import Screens, circular_mask
+from ..core.validation import SeedLike, as_generator, check_int, check_positive
+from .cache import _CACHE_VERSION, _cache_key, _cache_lock, _read_cache, cache_dir
+from .profiles import Layer, profile
+
+__all__ = ["simulate"]
+
+
+def _layers_from(
+    profile_arg: str | Sequence[Layer], rng: np.random.Generator
+) -> tuple[Layer, ...]:
+    if isinstance(profile_arg, str):
+        return profile(profile_arg, seed=rng)
+    layers = tuple(profile_arg)
+    if not layers or not all(isinstance(layer, Layer) for layer in layers):
+        raise ValueError(
+            "profile must be a preset name or a non-empty sequence of lf.atmosphere.Layer"
+        )
+    return layers
+
+
+def _build_atmosphere(
+    layers: Sequence[Layer],
+    *,
+    n: int,
+    diameter: float,
+    r0: float,
+    wavelength_nm: float,
+    L0: float,
+    rng: np.random.Generator,
+) -> Any:
+    import hcipy
+
+    grid = hcipy.make_pupil_grid(n, diameter)
+    cn2_total = hcipy.Cn_squared_from_fried_parameter(r0, wavelength_nm * 1e-9)
+    weights = np.array([layer.cn2_weight for layer in layers])
+    weights = weights / weights.sum()
+    hc_layers = []
+    for layer, weight in zip(layers, weights, strict=True):
+        hc_layers.append(
+            hcipy.InfiniteAtmosphericLayer(
+                grid,
+                cn2_total * weight,
+                L0=L0,
+                # hcipy moves the content towards -velocity: flip to DESIGN.md's sign.
+                velocity=np.array([-layer.vx, -layer.vy]),
+                height=layer.height_m,
+                use_interpolation=True,
+                seed=int(rng.integers(2**63)),
+            )
+        )
+    return hcipy.MultiLayerAtmosphere(hc_layers, scintillation=False)
+
+
+def _generate_into(
+    out: np.ndarray, atmosphere: Any, *, dt: float, n: int, progress: bool, desc: str
+) -> None:
+    from tqdm.auto import tqdm
+
+    # phase_for(1.0) is the achromatic screen 2 pi * OPD[m]; OPD in nm follows.
+    to_nm = 1e9 / (2 * np.pi)
+    for t in tqdm(range(out.shape[0]), desc=desc, unit="frame", disable=not progress):
+        atmosphere.evolve_until(t * dt)
+        out[t] = np.asarray(atmosphere.phase_for(1.0)).reshape(n, n) * to_nm
+
+
+def simulate(
+    profile: str | Sequence[Layer],
+    *,
+    n_frames: int,
+    seed: SeedLike = None,
+    n: int = 48,
+    diameter: float = 8.0,
+    r0: float = 0.15,
+    wavelength_nm: float = 500.0,
+    dt: float = 5e-4,
+    L0: float = 25.0,
+    dtype: Any = np.float32,
+    cache: bool | str | Path = True,
+    progress: bool = True,
+) -> Screens:
+    """Simulate frozen-flow phase screens with hcipy.
+
+    Parameters
+    ----------
+    profile : str or sequence of Layer
+        A preset (``"single-7"``, ``"single-14"``, ``"maunakea"``) or custom layers.
+    n_frames : int
+        Number of frames.
+    seed : int, Generator or None
+        Seeds the layer directions (``"maunakea"``) and every layer's screen. Only an
+        ``int`` seed is cached (a Generator or None gives fresh, uncached screens).
+    n : int, optional
+        Grid side in pixels (study: 48).
+    diameter : float, optional
+        Grid side in metres, also the pupil diameter (study: 8 m).
+    r0 : float, optional
+        Fried parameter in metres at ``wavelength_nm`` for all layers together
+        (study: 0.15 m at 500 nm).
+    wavelength_nm : float, optional
+        Wavelength at which ``r0`` is given, nm.
+    dt : float, optional
+        Time between frames, seconds (study: 0.5 ms).
+    L0 : float, optional
+        Outer scale in metres; must be finite (hcipy fails with ``inf``).
+    dtype : numpy dtype, optional
+        float32 (default) or float64.
+    cache : bool or path, optional
+        True: use :func:`cache_dir`; a path: use that folder; False: no cache. A cached
+        run with at least ``n_frames`` frames serves any shorter request with the same
+        parameters (the frames of a seeded run do not depend on its length).
+    progress : bool, optional
+        Show a tqdm progress bar while generating.
+
+    Returns
+    -------
+    Screens
+        ``phase`` of shape ``(n_frames, n, n)`` in nm of OPD (a read-only memmap when
+        cached), the circular pupil of ``diameter``, ``dt`` and ``diameter``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown profile, a non-finite ``L0`` or other bad parameters.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> s = lf.atmosphere.simulate("single-14", n_frames=4, n=16, seed=1, cache=False,
+    ...                            progress=False)
+    >>> s.phase.shape, s.phase.dtype.name, s.dt
+    ((4, 16, 16), 'float32', 0.0005)
+    """
+    n_frames = check_int(n_frames, "n_frames", minimum=1)
+    n = check_int(n, "n", minimum=2)
+    diameter = check_positive(diameter, "diameter")
+    r0 = check_positive(r0, "r0")
+    wavelength_nm = check_positive(wavelength_nm, "wavelength_nm")
+    dt = check_positive(dt, "dt")
+    if not (isinstance(L0, int | float) and math.isfinite(L0) and L0 > 0):
+        raise ValueError(
+            f"L0 must be a finite outer scale in metres (hcipy fails with inf), got {L0}; "
+            "use e.g. L0=25.0"
+        )
+    dtype = np.dtype(dtype)
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+
+    cacheable = cache is not False and isinstance(seed, int) and not isinstance(seed, bool)
+    rng = as_generator(seed)
+    layers = _layers_from(profile, rng)
+    pupil = circular_mask(n, diameter, grid_diameter_m=diameter)
+    desc = profile if isinstance(profile, str) else f"{len(layers)}-layer atmosphere"
+
+    def build() -> Any:
+        # rng has made exactly the profile's draws so far, whatever the cache holds, so
+        # cached and uncached runs of one seed give the same frames.
+        return _build_atmosphere(
+            layers, n=n, diameter=diameter, r0=r0, wavelength_nm=wavelength_nm, L0=L0, rng=rng
+        )
+
+    if not cacheable:
+        phase = np.empty((n_frames, n, n), dtype=dtype)
+        _generate_into(phase, build(), dt=dt, n=n, progress=progress, desc=desc)
+        return Screens(phase, dt=dt, diameter=diameter, pupil=pupil)
+
+    params = {
+        "version": _CACHE_VERSION,
+        "layers": [asdict(layer) for layer in layers],
+        "seed": int(seed),  # type: ignore[arg-type]
+        "n": n,
+        "diameter": diameter,
+        "r0": r0,
+        "wavelength_nm": wavelength_nm,
+        "dt": dt,
+        "L0": float(L0),
+        "dtype": dtype.name,
+    }
+    folder = cache_dir() if cache is True else Path(cache)  # type: ignore[arg-type]
+    path = folder / f"screens-{_cache_key(params)}.npy"
+    folder.mkdir(parents=True, exist_ok=True)
+    # One process at a time per cache entry: a second process asking for the same screens
+    # waits for the first to write them instead of generating them again, and never reads
+    # a pair of frames and sidecar that another process is halfway through replacing.
+    with _cache_lock(path):
+        cached = _read_cache(path, params)
+        if cached is not None and cached.n_frames >= n_frames:
+            return cached[:n_frames]
+        # A stale sidecar must never describe the new frames, even if writing stops halfway.
+        lfio.sidecar_path(path).unlink(missing_ok=True)
+        with lfio.stream_npy(path, (n_frames, n, n), dtype=dtype) as phase:
+            _generate_into(phase, build(), dt=dt, n=n, progress=progress, desc=desc)
+        frames = lfio.load_npy(path, shape=(n_frames, n, n), dtype=dtype)
+        screens = Screens(frames, dt=dt, diameter=diameter, pupil=pupil)
+        lfio.write_sidecar(screens, path, provenance=params)
+    return screens

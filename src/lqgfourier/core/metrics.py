@@ -1,0 +1,110 @@
+"""Residual metrics: per-frame RMS over a pupil, modal RMS and the Marechal Strehl ratio."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .validation import check_positive
+
+__all__ = ["modal_rms", "residual_rms", "strehl"]
+
+
+# Frames per block in residual_rms: bounds the float64 temporaries on long test sets.
+_RMS_CHUNK = 4096
+
+
+def strehl(wfe_nm: float | np.ndarray, wavelength_nm: float) -> float | np.ndarray:
+    """Strehl ratio from the wavefront error by Marechal's approximation.
+
+    .. math:: S = \\exp\\left[-\\left(2\\pi\\,\\sigma / \\lambda\\right)^2\\right]
+
+    Parameters
+    ----------
+    wfe_nm : float or ndarray
+        RMS wavefront error in nm of optical path.
+    wavelength_nm : float
+        Wavelength in nm.
+
+    Returns
+    -------
+    float or ndarray
+        Strehl ratio in [0, 1], shaped like ``wfe_nm``.
+
+    Notes
+    -----
+    The reference study's Strehl column [Fowler2022]_ used ``exp(-2 pi sigma / lambda)``
+    (the square is missing): it lists 92.2 % for 6.45 nm at 500 nm where Marechal's
+    formula gives 99.345 %.
+
+    References
+    ----------
+    .. [Fowler2022] J. Fowler, M. van Kooten, R. Jensen-Clem, "Battle of the predictive
+       wavefront controls: a comparison of Fourier and empirical orthogonal function
+       predictive control", Proc. SPIE 12185 (2022).
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> round(float(lf.strehl(6.45, 500.0)), 5)
+    0.99345
+    """
+    wavelength_nm = check_positive(wavelength_nm, "wavelength_nm")
+    wfe = np.asarray(wfe_nm, dtype=float)
+    if np.any(wfe[np.isfinite(wfe)] < 0):
+        raise ValueError("wfe_nm must be >= 0 (an RMS); got a negative value")
+    out = np.exp(-((2 * np.pi * wfe / wavelength_nm) ** 2))
+    return float(out) if out.ndim == 0 else out
+
+
+def _plane_basis(mask: np.ndarray, *, tiptilt: bool) -> np.ndarray:
+    """Orthonormal basis (n_pixels, 1 or 3) of piston (and tip/tilt) on the mask."""
+    rows, cols = np.nonzero(mask)
+    columns = [np.ones(rows.size)]
+    if tiptilt:
+        columns += [cols - cols.mean(), rows - rows.mean()]
+    q, _ = np.linalg.qr(np.stack(columns, axis=1))
+    return q
+
+
+def residual_rms(
+    residual: np.ndarray, mask: np.ndarray, *, remove_tiptilt: bool = False
+) -> np.ndarray:
+    """Per-frame RMS of residual screens inside a mask, piston removed.
+
+    Parameters
+    ----------
+    residual : ndarray, shape (n_frames, n, n)
+        Residual wavefront in nm; frames holding NaN (e.g. warm-up) give NaN.
+    mask : ndarray of bool, shape (n, n)
+        Pixels that count (e.g. the inner 7 m of the pupil).
+    remove_tiptilt : bool, optional
+        Also remove the least-squares tip/tilt plane over the mask.
+
+    Returns
+    -------
+    rms : ndarray, shape (n_frames,)
+        RMS in nm over the masked pixels, after removing the mean (and plane) over them.
+    """
+    residual = np.asarray(residual)
+    mask = np.asarray(mask, dtype=bool)
+    if residual.ndim != 3 or residual.shape[1:] != mask.shape:
+        raise ValueError(
+            f"residual must be (n_frames, n, n) matching mask {mask.shape}, got {residual.shape}"
+        )
+    if not mask.any():
+        raise ValueError("mask is empty; pass a mask with pixels set")
+    basis = _plane_basis(mask, tiptilt=remove_tiptilt)
+    out = np.empty(residual.shape[0])
+    for start in range(0, residual.shape[0], _RMS_CHUNK):
+        pixels = residual[start : start + _RMS_CHUNK][:, mask].astype(np.float64)
+        pixels -= (pixels @ basis) @ basis.T
+        out[start : start + _RMS_CHUNK] = np.sqrt(np.mean(pixels**2, axis=1))
+    return out
+
+
+def modal_rms(residual: np.ndarray) -> np.ndarray:
+    """Per-frame RMS over modes, ``sqrt(mean_m |r[t, m]|**2)``, for ``(n_frames, n_modes)``."""
+    residual = np.asarray(residual)
+    if residual.ndim != 2:
+        raise ValueError(f"residual must be (n_frames, n_modes), got shape {residual.shape}")
+    return np.sqrt(np.mean(np.abs(residual) ** 2, axis=1))

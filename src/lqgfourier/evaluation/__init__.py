@@ -1,0 +1,42 @@
+"""Time-domain evaluation: open- and closed-loop replay, prediction bounds, WFS noise, contrast."""
+
+from .bounds import (
+    ModeBound,
+    bound_columns,
+    mode_prediction_bound,
+    prediction_bound,
+    welch_log_bias,
+)
+from .closed_loop import replay_closed_loop
+from .contrast import (
+    ContrastCurve,
+    CoronagraphImage,
+    azimuthal_average,
+    contrast_curve,
+    contrast_curves,
+    coronagraph_image,
+)
+from .noise import add_wfs_noise, noise_sigma, signal_rms
+from .replay import ReplayResult, ReplaySummary, replay, score
+
+__all__ = [
+    "ContrastCurve",
+    "CoronagraphImage",
+    "ModeBound",
+    "ReplayResult",
+    "ReplaySummary",
+    "add_wfs_noise",
+    "azimuthal_average",
+    "bound_columns",
+    "contrast_curve",
+    "contrast_curves",
+    "coronagraph_image",
+    "mode_prediction_bound",
+    "noise_sigma",
+    "prediction_bound",
+    "replay",
+    "replay_closed_loop",
+    "score",
+    "signal_rms",
+    "welch_log_bias",
+]

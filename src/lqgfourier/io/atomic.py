@@ -1,0 +1,189 @@
+"""Atomic file writes: a temporary file in the same folder, fsync, then ``os.replace``."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["atomic_save_npy", "atomic_write_json", "atomic_write_text", "read_json"]
+
+
+PathLike = str | os.PathLike[str]
+
+
+def _file_mode() -> int:
+    # mkstemp creates files 0600; a saved data set should get the usual umask-based mode.
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _temp_path(path: Path) -> Path:
+    # Same folder as the destination: os.replace is atomic only within one file system.
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    return Path(name)
+
+
+def _fsync_dir(folder: Path) -> None:
+    # Makes the rename itself durable; not every platform can open a directory.
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _commit(tmp: Path, path: Path) -> Path:
+    os.chmod(tmp, _file_mode())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+    return path
+
+
+@contextlib.contextmanager
+def _atomic_handle(path: PathLike, mode: str) -> Iterator[Any]:
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise ValueError(f"cannot write {path}: folder {path.parent} does not exist; create it")
+    tmp = _temp_path(path)
+    try:
+        with open(tmp, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        _commit(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination; its folder must exist. An existing file is replaced.
+    text : str
+        The content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from lqgfourier.io import atomic_write_text
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = atomic_write_text(pathlib.Path(tmp) / "note.txt", "hello")
+    ...     p.read_text()
+    'hello'
+    """
+    with _atomic_handle(path, "w") as handle:
+        handle.write(text)
+    return Path(path)
+
+
+def atomic_write_json(path: PathLike, obj: Any, *, indent: int | None = 2) -> Path:
+    """Write ``obj`` as JSON to ``path`` atomically.
+
+    NaN and infinity are refused (they are not JSON); NumPy scalars and arrays are
+    converted to Python numbers and lists.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination; its folder must exist.
+    obj : JSON-serialisable object
+        The content.
+    indent : int or None, optional
+        Indentation of the output (default 2).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    try:
+        text = json.dumps(obj, indent=indent, allow_nan=False, default=_json_default)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"cannot write {path} as JSON: {error}") from error
+    return atomic_write_text(path, text + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def read_json(path: PathLike) -> Any:
+    """Read a JSON file, turning a missing or corrupt file into a clear error.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the file is not valid JSON.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no such file: {path}") from None
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path} is not a text (JSON) file: {error}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is corrupt (not valid JSON): {error}") from None
+
+
+def atomic_save_npy(path: PathLike, array: Any) -> Path:
+    """Save ``array`` as a ``.npy`` file atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination, used as given (no ``.npy`` is appended, unlike :func:`numpy.save`);
+        its folder must exist.
+    array : array_like
+        Numeric data; object arrays are refused (they would need pickle to load).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> from lqgfourier.io import atomic_save_npy, load_npy
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = atomic_save_npy(pathlib.Path(tmp) / "a.npy", np.arange(6.0).reshape(2, 3))
+    ...     load_npy(p, mmap=False).tolist()
+    [[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]
+    """
+    array = np.asanyarray(array)
+    if array.dtype.hasobject:
+        raise ValueError(f"cannot save an object array to {path}; pass a numeric array")
+    with _atomic_handle(path, "wb") as handle:
+        np.save(handle, np.asarray(array), allow_pickle=False)
+    return Path(path)

@@ -1,0 +1,406 @@
+"""The battle's report: the study's table beside ours, figures, movie, parameters.
+
+:func:`write_battle_report` turns a :class:`~lqgfourier.battle.BattleResult` into
+``DIR/report.md`` (figures as PNG files beside it) and a self-contained
+``DIR/report.html``, plus ``DIR/battle.csv`` (one row per atmosphere and predictor) and
+``DIR/battle.json``. Everything here draws or writes; the numbers come from
+:func:`lqgfourier.battle.run_battle`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import platform
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io as lfio
+from ..core.metrics import strehl
+from ..experiments.battle import STUDY_RESULTS, AtmosphereOutcome, BattleResult
+from ..pfc.psd import mode_psd
+from ..plotting.battle import _psd_figure, _rejection_figure
+from .report import Report, ReportPaths
+
+__all__ = ["PSD_MODES", "REJECTION_MODE", "write_battle_report", "write_telemetry_report"]
+
+
+PSD_MODES = ((-19, -15), (-22, -21))
+
+
+"""The study's Figure 1 modes: single layer, and multi-layer."""
+
+
+REJECTION_MODE = (-19, -15)
+
+
+"""Mode of the rejection figure (the study's Figure 1 single-layer mode)."""
+
+
+def _explain_integrator(result: BattleResult) -> str:
+    """Why our quasi-integrator differs from the study's, with the numbers of this run."""
+    from ..atmosphere.structure import von_karman_structure_function
+
+    pixel = 8.0 / 48
+    step_rms = von_karman_structure_function(pixel) ** 0.5
+    lines = []
+    for name, outcome in result.outcomes.items():
+        study = STUDY_RESULTS.get(name, {}).get("integrator")
+        if study is None or "integrator" not in outcome.result.rms_nm:
+            continue
+        ours = outcome.result["integrator"].mean_nm
+        verdict = "within" if abs(ours - study[0]) <= study[1] else "outside"
+        line = (
+            f"- {name}: {ours:.2f} nm here against the study's {study[0]:g} +/- "
+            f"{study[1]:g} nm ({verdict} its +/-; study / ours = {study[0] / ours:.2f})"
+        )
+        if len(outcome.layers) == 1:
+            shift = outcome.layers[0].speed * result.lag * outcome.test.dt
+            estimate = shift / pixel * step_rms
+            line += (
+                f"; the bilinear-interpolation estimate (shift {1e3 * shift:.1f} mm = "
+                f"{shift / pixel:.3f} px) x {step_rms:.0f} nm = {estimate:.2f} nm."
+            )
+        else:
+            # The study's Cn2 table sums to r0 = 8 cm (DESIGN.md); the residual scales as
+            # r0^(-5/6).
+            scaled = ours * (0.15 / 0.08) ** (5 / 6)
+            line += (
+                f"; scaled from r0 = 15 cm to the 8 cm its Cn2 table sums to, "
+                f"x (15/8)^(5/6): {scaled:.2f} nm."
+            )
+        lines.append(line)
+    if not lines:
+        return ""
+    return "\n".join(
+        [
+            "The quasi-integrator's residual is the wavefront change over `lag * dt`. With "
+            "hcipy's screens it follows from the screen statistics alone: a layer moves "
+            "`v lag dt` (a fraction of a 1/6 m pixel), hcipy interpolates bilinearly "
+            "between pixels, so the residual is that fraction times the difference of "
+            f"neighbouring pixels, whose RMS is `sqrt(D(1/6 m))` = {step_rms:.0f} nm for von "
+            "Karman turbulence with r0 = 15 cm at 500 nm and L0 = 25 m "
+            "(`lf.atmosphere.von_karman_structure_function`).",
+            "",
+            *lines,
+            "",
+            "For the single layers the study's values are a constant fraction of ours at "
+            "both wind speeds (a residual variance about 0.6 times ours), which points at "
+            "the turbulence strength at the pixel scale of its screens (r0 near 20 cm would "
+            "give it), not at the predictor. For Maunakea the study's value matches ours "
+            "scaled to r0 = 8 cm, the r0 its Cn2 table sums to. The ratios to the "
+            "quasi-integrator are the numbers that compare.",
+        ]
+    )
+
+
+def _rows_csv(result: BattleResult, path: Path) -> Path:
+    rows = result.rows()
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    if rows:
+        writer.writerow(list(rows[0]))
+        writer.writerows([["" if v is None else v for v in row.values()] for row in rows])
+    lfio.atomic_write_text(path, buffer.getvalue())
+    return path
+
+
+def _wind_table(outcome: AtmosphereOutcome) -> str:
+    pfc: Any = outcome.predictors.get("pfc")
+    layers = getattr(pfc, "layers_", ())
+    lines = [
+        "| true layer (vx, vy) m/s | speed | nearest identified (vx, vy) m/s | error (m/s) "
+        "| power share |",
+        "|---|---|---|---|---|",
+    ]
+    for true in outcome.layers:
+        if layers:
+            best = min(layers, key=lambda w: math.hypot(w.vx - true.vx, w.vy - true.vy))
+            err = math.hypot(best.vx - true.vx, best.vy - true.vy)
+            found = f"({best.vx:.2f}, {best.vy:.2f})"
+            share = f"{100 * best.power_share:.1f} %"
+            err_text = f"{err:.2f}"
+        else:
+            found, share, err_text = "none", "", ""
+        lines.append(
+            f"| ({true.vx:.2f}, {true.vy:.2f}) | {true.speed:.2f} | {found} | {err_text} | "
+            f"{share} |"
+        )
+    lines.append("")
+    lines.append(
+        f"PFC identified {len(layers)} layer(s): "
+        + ", ".join(f"({w.vx:.2f}, {w.vy:.2f}) m/s" for w in layers)
+    )
+    if pfc is not None and hasattr(pfc, "peak_fit_") and getattr(pfc, "transform_", None):
+        from ..pfc.identification import peak_identification
+
+        ident = peak_identification(
+            pfc.peak_fit_, outcome.layers, diameter=pfc.transform_.grid_diameter_m
+        )
+        lines += [
+            "",
+            "Per-mode peaks within 2 Hz of each true layer (the study's Table 2), counted "
+            f"on PFC's {pfc.transform_.size} x {pfc.transform_.size} edge-handled grid "
+            "(half-plane of unique modes):",
+            "",
+            ident.table(),
+        ]
+    return "\n".join(lines)
+
+
+def write_battle_report(
+    result: BattleResult,
+    out_dir: str | Path,
+    *,
+    command: Sequence[str] | None = None,
+    movie_atmosphere: str = "single-14",
+    extra_parameters: Mapping[str, Any] | None = None,
+) -> ReportPaths:
+    """Write the battle report to ``out_dir``.
+
+    Parameters
+    ----------
+    result : BattleResult
+        From :func:`lqgfourier.battle.run_battle`.
+    out_dir : str or path
+        Report folder (created).
+    command : sequence of str, optional
+        The command line, recorded so the run can be repeated.
+    movie_atmosphere : str, optional
+        Atmosphere of the residual movie (the first one if absent).
+    extra_parameters : mapping, optional
+        More parameters to record.
+
+    Returns
+    -------
+    ReportPaths
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting.movie import write_residual_movie
+    from ..plotting.time_domain import plot_contrast_curves, plot_rms_time
+
+    out = Path(out_dir)
+    report = Report("The battle of the predictive wavefront controls", out_dir=out)
+    sizes = result.sizes
+    report.add_text(
+        f"Preset **{sizes.name}**: {sizes.note}. Lag {result.lag} frames, WFE over the "
+        f"inner {result.eval_diameter_m:g} m of the 8 m pupil (piston removed), Strehl by "
+        f"Marechal's formula `exp(-(2 pi WFE / {result.wavelength_nm:g} nm)^2)`. The "
+        "study's Strehl column used `exp(-2 pi WFE / lambda)` (the square is missing); the "
+        "last column gives the study's WFE through the correct formula. Total time "
+        f"{result.seconds / 60:.1f} min."
+    )
+    report.add_heading("Residual wavefront error", level=2)
+    report.add_table(result.table(), caption="Ours beside the study's (Fowler et al. 2022).")
+    errors = [
+        f"- {name} / {label}: {text}"
+        for name, outcome in result.outcomes.items()
+        for label, text in outcome.errors.items()
+    ]
+    if errors:
+        report.add_text("Predictors that failed (left out of the table):\n\n" + "\n".join(errors))
+    explanation = _explain_integrator(result)
+    if explanation:
+        report.add_heading("The quasi-integrator against the study's", level=3)
+        report.add_text(explanation)
+
+    report.add_heading("Residual RMS versus time", level=2)
+    for name, outcome in result.outcomes.items():
+        ax = plot_rms_time(outcome.result, title=f"{name}: residual RMS, inner 7 m")
+        report.add_figure(ax.figure, f"rms-{name}", caption=f"{name}: the study's Figures 3-4.")
+
+    report.add_heading("PSDs, fitted peaks and wind layers", level=2)
+    for name, modes in (("single-14", PSD_MODES[:1]), ("maunakea", PSD_MODES)):
+        if name not in result.outcomes:
+            continue
+        fig = _psd_figure(result.outcomes[name], modes)
+        report.add_figure(
+            fig,
+            f"psd-{name}",
+            caption=f"{name}: Welch PSD of masked-FFT modes with fitted "
+            "AR(1) peaks; dotted lines at the true layers' nu = -(k vx + l vy)/D.",
+        )
+    for name, outcome in result.outcomes.items():
+        report.add_heading(f"Wind identification: {name}", level=3)
+        report.add_text(_wind_table(outcome))
+
+    report.add_heading("Rejection transfer functions", level=2)
+    shown = result.outcomes.get("single-14") or next(iter(result.outcomes.values()))
+    fig = _rejection_figure(shown, REJECTION_MODE)
+    report.add_figure(
+        fig,
+        "rejection",
+        caption="Integrator, PFC and EOF on one mode, the mode's PSD behind (grey).",
+    )
+
+    report.add_heading("Coronagraphic raw contrast", level=2)
+    report.add_text(
+        "Long exposure behind an ideal coronagraph (the pupil-average field removed) at "
+        f"{result.wavelength_nm:g} nm, through the inner {result.eval_diameter_m:g} m "
+        "aperture (the upwind edge of the full 8 m pupil has no history to predict from, and "
+        "its residual would dominate the predictors' contrast)."
+    )
+    for name, outcome in result.outcomes.items():
+        ax = plot_contrast_curves(outcome.contrast, title=f"{name}: raw contrast")
+        report.add_figure(ax.figure, f"contrast-{name}", caption=f"{name}.")
+
+    movie_outcome = result.outcomes.get(movie_atmosphere) or next(iter(result.outcomes.values()))
+    panels: dict[str, np.ndarray] = {
+        key: movie_outcome.movie[key]
+        for key in ("turbulence", "integrator", "pfc", "eof", "eof-local")
+        if key in movie_outcome.movie
+    }
+    movie = write_residual_movie(
+        panels,
+        out / f"movie-{movie_outcome.name}.gif",
+        pupil=movie_outcome.test.inner_mask(result.eval_diameter_m),
+        dt=movie_outcome.test.dt,
+    )
+    report.add_heading("Residual movie", level=2)
+    report.add_file(
+        movie,
+        caption=f"{movie_outcome.name}: turbulence and residuals (the "
+        "study's Figure 5), each panel on its own colour scale.",
+    )
+    plt.close("all")
+
+    csv_path = _rows_csv(result, out / "battle.csv")
+    lfio.atomic_write_json(out / "battle.json", {"rows": result.rows()})
+    report.add_file(csv_path, caption="One row per atmosphere and predictor.")
+
+    parameters: dict[str, Any] = {
+        "preset": sizes.name,
+        "sizes": {
+            "n_test": sizes.n_test,
+            "n_train_pfc": sizes.n_train_pfc,
+            "n_train_eof": sizes.n_train_eof,
+            "n_train_eof_7ms": sizes.n_train_eof_slow,
+            "n_train_eof_local": sizes.n_train_eof_local,
+        },
+        "atmospheres": list(result.outcomes),
+        "lag": result.lag,
+        "seed": result.seed,
+        "eval_diameter_m": result.eval_diameter_m,
+        "wavelength_nm": result.wavelength_nm,
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
+        "predictors": {
+            name: outcome.result.info.get("predictors", {})
+            for name, outcome in result.outcomes.items()
+        },
+        "fit_seconds": {name: o.fit_seconds for name, o in result.outcomes.items()},
+        "study_strehl_marechal": {
+            name: {k: float(strehl(v[0], 500.0)) for k, v in values.items()}
+            for name, values in STUDY_RESULTS.items()
+        },
+    }
+    parameters.update(extra_parameters or {})
+    report.add_parameters(parameters, command=command)
+    return report.write()
+
+
+def write_telemetry_report(
+    outcome: Any,
+    out_dir: str | Path,
+    *,
+    command: Sequence[str] | None = None,
+) -> ReportPaths:
+    """Write the telemetry comparison of :func:`lqgfourier.battle.run_telemetry_battle`.
+
+    Parameters
+    ----------
+    outcome : TelemetryOutcome
+        The comparison.
+    out_dir : str or path
+        Report folder (created).
+    command : sequence of str, optional
+        The command line, recorded so the run can be repeated.
+
+    Returns
+    -------
+    ReportPaths
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..analysis.responses import frequency_response
+    from ..experiments.telemetry_battle import STUDY_TELEMETRY
+    from ..plotting.responses import plot_bode
+    from ..plotting.spectra import plot_psd_peaks
+    from ..plotting.time_domain import plot_rms_time
+
+    out = Path(out_dir)
+    result = outcome.result
+    report = Report(f"Predictors on {outcome.name} telemetry", out_dir=out)
+    report.add_text(
+        f"Trained on the first {outcome.train.n_frames} frames, replayed on the last "
+        f"{outcome.test.n_frames} at lag {next(iter(outcome.predictors.values())).lag} "
+        f"(dt = {outcome.test.dt * 1e3:g} ms), residual RMS over the modes "
+        f"({', '.join(outcome.test.names)}) in {result.unit}. The study's Keck row is a "
+        "wavefront in nm at 1633 nm; only the ratios compare: "
+        + ", ".join(
+            f"{k} {v[0] / STUDY_TELEMETRY['on-sky'][0]:.2f}x on-sky"
+            for k, v in STUDY_TELEMETRY.items()
+            if k != "on-sky"
+        )
+        + " there."
+    )
+    report.add_table(
+        result.table(), caption="Ratios to the quasi-integrator on the pseudo-open loop."
+    )
+    if outcome.errors:
+        report.add_text("Failed: " + "; ".join(f"{k}: {v}" for k, v in outcome.errors.items()))
+    ax = plot_rms_time(result, title=f"{outcome.name}: residual RMS")
+    report.add_figure(ax.figure, "rms-time", caption="Residual RMS versus time.")
+
+    pfc = outcome.predictors.get("pfc")
+    train = outcome.train
+    nperseg = min(1024, train.n_frames // 2)
+    psd = mode_psd(np.asarray(train.values), dt=train.dt, nperseg=nperseg)
+    if pfc is not None and hasattr(pfc, "peak_fit_"):
+        fig, axes = plt.subplots(
+            1, train.n_modes, figsize=(5.5 * train.n_modes, 3.6), squeeze=False
+        )
+        for m, ax in enumerate(axes[0]):
+            # PFC fitted its peaks on a PSD of the same frames and segment length.
+            plot_psd_peaks(psd, pfc.peak_fit_, m, ax=ax)
+            ax.set_title(f"{train.names[m]}: PSD and PFC's fitted peaks")
+        fig.tight_layout()
+        report.add_figure(fig, "psd", caption="Vibration peaks and PFC's AR(1) fits.")
+
+    freqs = np.linspace(0.0, 0.5 / train.dt, 2001)
+    responses = {}
+    for label, p in outcome.predictors.items():
+        try:
+            responses[label] = frequency_response(p, freqs, mode=0, name=label)
+        except ValueError:
+            continue
+    fig, ax = plt.subplots(figsize=(8, 4))
+    plot_bode(responses, psd=(psd.freqs_hz, psd.psd[0]), ax=ax)
+    ax.set_ylim(-60.0, 15.0)
+    ax.set_title(f"{train.names[0]}: rejection R (solid) and noise transfer H (dashed)")
+    fig.tight_layout()
+    report.add_figure(fig, "rejection", caption="Rejection transfer functions.")
+    plt.close("all")
+
+    report.add_parameters(
+        {
+            "data": outcome.name,
+            "n_train": outcome.train.n_frames,
+            "n_test": outcome.test.n_frames,
+            "dt_s": outcome.test.dt,
+            "predictors": result.info.get("predictors", {}),
+            "fit_seconds": outcome.fit_seconds,
+        },
+        command=command,
+    )
+    return report.write()

@@ -1,0 +1,427 @@
+"""Pupil-edge handling: embed the pupil in a padded periodic grid and extend the phase
+outside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.fft
+
+from ..core.validation import check_positive
+
+__all__ = ["EDGE_METHODS", "EdgeTransform", "edge_transform", "extend"]
+
+
+EdgeMethod = Literal["harmonic", "biharmonic", "masked"]
+
+
+EDGE_METHODS: tuple[str, ...] = ("harmonic", "biharmonic", "masked")
+
+
+"""Accepted values of ``method``."""
+
+
+# Offsets of the 5-point Laplacian and its weights.
+_LAPLACE = ((0, 0, -4.0), (1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0))
+
+
+def _stencil(method: str) -> list[tuple[int, int, float]]:
+    """Offsets ``(dy, dx, weight)`` of ``Delta`` or ``Delta^2`` (the Laplacian composed)."""
+    if method == "harmonic":
+        return list(_LAPLACE)
+    weights: dict[tuple[int, int], float] = {}
+    for y1, x1, w1 in _LAPLACE:
+        for y2, x2, w2 in _LAPLACE:
+            key = (y1 + y2, x1 + x2)
+            weights[key] = weights.get(key, 0.0) + w1 * w2
+    return [(dy, dx, w) for (dy, dx), w in sorted(weights.items()) if w != 0.0]
+
+
+def _symbol(method: str, size: int) -> np.ndarray:
+    """Periodic Fourier symbol of the stencil on a ``size x size`` grid, rfft2 layout."""
+    ky = 2 * np.pi * np.fft.fftfreq(size)[:, None]
+    kx = 2 * np.pi * np.fft.rfftfreq(size)[None, :]
+    sigma = 2 * np.cos(kx) + 2 * np.cos(ky) - 4.0
+    return sigma if method == "harmonic" else sigma**2
+
+
+@dataclass(frozen=True, eq=False)
+class EdgeTransform:
+    """Screens to padded-grid Fourier coefficients and back (build with :func:`edge_transform`).
+
+    Attributes
+    ----------
+    n : int
+        Side of the screens in pixels.
+    size : int
+        Side ``P`` of the periodic grid of the modes (``n`` for ``"masked"``).
+    method : {"harmonic", "biharmonic", "masked"}
+        Edge handling.
+    pupil : ndarray of bool, shape (n, n)
+        Measured pixels.
+    pixel_scale_m : float
+        Pixel pitch in metres.
+    dtype : numpy dtype
+        Float type of the computation (float64 or float32).
+    """
+
+    n: int
+    size: int
+    method: str
+    pupil: np.ndarray
+    pixel_scale_m: float
+    _pupil_flat: np.ndarray = field(repr=False)
+    _band: np.ndarray = field(repr=False)  # flat indices of B
+    dtype: np.dtype
+    _weights: np.ndarray = field(repr=False)  # W, C-contiguous, shape (|B| + 1, |S|)
+    _weights_t: np.ndarray = field(repr=False)  # W^T, C-contiguous (a transposed view is slow)
+    _inv_symbol: np.ndarray = field(repr=False)  # 1 / sigma, 0 at DC, rfft2 layout
+    _stencil: tuple[tuple[int, int, float], ...] = field(repr=False)
+    _interior_mask: np.ndarray = field(repr=False)
+    _reach: int = field(repr=False)
+
+    @property
+    def grid_diameter_m(self) -> float:
+        """Side of the periodic grid in metres: the ``D`` of ``nu = -(k vx + l vy) / D``."""
+        return self.size * self.pixel_scale_m
+
+    @property
+    def coeff_shape(self) -> tuple[int, int]:
+        """Shape of one frame of coefficients, ``(P, P // 2 + 1)`` (rfft2 layout)."""
+        return (self.size, self.size // 2 + 1)
+
+    def mode_indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integer ``(k, l)`` of every coefficient cell, each shaped :attr:`coeff_shape`."""
+        k = np.rint(np.fft.rfftfreq(self.size, 1.0 / self.size)).astype(int)
+        l = np.rint(np.fft.fftfreq(self.size, 1.0 / self.size)).astype(int)
+        return np.broadcast_to(k[None, :], self.coeff_shape), np.broadcast_to(
+            l[:, None], self.coeff_shape
+        )
+
+    def unique_cells(self) -> np.ndarray:
+        """Mask of the cells that are not the conjugate of another cell, :attr:`coeff_shape`.
+
+        Columns ``k = 0`` and ``k = P/2`` hold both ``(k, l)`` and ``(k, -l)``; only the
+        one with ``l >= 0`` (or ``l = -P/2``) is kept. The others are conjugates
+        (:meth:`partner_cells`).
+        """
+        k, l = self.mode_indices()
+        edge_column = (k == 0) | (2 * k == self.size)
+        return ~(edge_column & (l < 0) & (2 * l != -self.size))
+
+    def partner_cells(self) -> np.ndarray:
+        """Flat index (in :attr:`coeff_shape`) of the conjugate partner of every cell.
+
+        For a redundant cell (``~unique_cells()``) it is the unique cell whose coefficient
+        is its complex conjugate; for a unique cell it is the cell itself.
+        """
+        rows, cols = np.indices(self.coeff_shape)
+        partner_rows = np.where(self.unique_cells(), rows, (-rows) % self.size)
+        return (partner_rows * self.coeff_shape[1] + cols).ravel()
+
+    @property
+    def complex_dtype(self) -> np.dtype:
+        """Complex type of the coefficients (complex64 for a float32 transform)."""
+        return np.result_type(self.dtype, np.complex64)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Per-cell factor from ``forward(..., scaled=False)`` to the coefficients.
+
+        ``1 / sigma`` (1 at DC) for the extensions, ones for ``"masked"``; shape
+        :attr:`coeff_shape`.
+        """
+        out = self._inv_symbol.astype(np.float64)
+        out[0, 0] = 1.0
+        return out
+
+    def _frames(self, phase: np.ndarray) -> tuple[np.ndarray, bool]:
+        phase = np.asarray(phase)
+        single = phase.ndim == 2
+        if single:
+            phase = phase[None]
+        if phase.ndim != 3 or phase.shape[1:] != (self.n, self.n):
+            raise ValueError(
+                f"phase frames must have shape {(self.n, self.n)}, got {phase.shape[1:]}"
+            )
+        return phase.astype(self.dtype, copy=False), single
+
+    def edge_sources(self, phase: np.ndarray) -> np.ndarray:
+        """The unknowns of the extension, ``(rho_B, c) = W phi_S`` for every frame.
+
+        :meth:`forward` computes them itself; a caller transforming many frames in small
+        chunks can compute them once for a large block (one matrix product) and pass them
+        in. OpenBLAS runs products of this size on two threads, and under load those
+        threads stall for milliseconds (measured: median 4 us but 90th percentile 2.3 ms
+        per frame for 32-frame products); large blocks amortise the stalls, and single
+        frames use a matrix-vector product that stays on one thread.
+
+        Parameters
+        ----------
+        phase : ndarray, shape (T, n, n) or (n, n)
+            Screens in nm.
+
+        Returns
+        -------
+        ndarray, shape ``(T, |B| + 1)`` or ``(|B| + 1,)``
+            Band sources and mean of the extension, in the transform's float type.
+        """
+        phase, single = self._frames(phase)
+        values = phase.reshape(phase.shape[0], -1)[:, self._pupil_flat]
+        if single:
+            return self._weights @ values[0]
+        return values @ self._weights_t
+
+    def forward(
+        self,
+        phase: np.ndarray,
+        *,
+        scaled: bool = True,
+        sources: np.ndarray | None = None,
+        workers: int | None = None,
+    ) -> np.ndarray:
+        """Fourier coefficients of the extended screens.
+
+        Parameters
+        ----------
+        phase : ndarray, shape (T, n, n) or (n, n)
+            Screens in nm; pixels outside the pupil are ignored.
+        scaled : bool, optional
+            If False, skip the final division by the stencil symbol: the result times
+            :attr:`scale` is the coefficients (lets a linear consumer fold the factor).
+        sources : ndarray, shape ``(T, |B| + 1)``, optional
+            :meth:`edge_sources` of ``phase``, if already computed.
+        workers : int, optional
+            Threads of :mod:`scipy.fft` (default 1).
+
+        Returns
+        -------
+        coeffs : ndarray, shape (T, P, P // 2 + 1) or (P, P // 2 + 1)
+            ``rfft2`` of the extended ``P x P`` screen (numpy's sign), in nm; complex128
+            (complex64 for a float32 transform).
+        """
+        phase, single = self._frames(phase)
+        if self.method == "masked":
+            out = scipy.fft.rfft2(phase * self.pupil, workers=workers)
+            return out[0] if single else out
+        if sources is None:
+            band_and_mean = self.edge_sources(phase[0] if single else phase)
+        else:
+            band_and_mean = np.asarray(sources)
+        band_and_mean = band_and_mean.reshape(phase.shape[0], -1)
+        n, reach = self.n, self._reach
+        # Lop phi on the interior: every stencil neighbour is a pupil pixel there, and
+        # interior pixels lie at least `reach` pixels from the screen edge.
+        rho = np.zeros_like(phase)
+        inner = rho[:, reach : n - reach, reach : n - reach]
+        for dy, dx, w in self._stencil:
+            inner += w * phase[:, reach + dy : n - reach + dy, reach + dx : n - reach + dx]
+        rho *= self._interior_mask
+        rho.reshape(phase.shape[0], -1)[:, self._band] = band_and_mean[:, :-1]
+        # rho vanishes outside the n x n block: transform its n rows along x, then the
+        # padded columns along y (half the row transforms of a padded rfft2).
+        out = scipy.fft.rfft(rho, n=self.size, axis=-1, workers=workers)
+        out = scipy.fft.fft(out, n=self.size, axis=-2, workers=workers, overwrite_x=True)
+        if scaled:
+            out *= self._inv_symbol
+        out[:, 0, 0] = band_and_mean[:, -1] * self.size**2
+        return out[0] if single else out
+
+    def inverse(
+        self, coeffs: np.ndarray, *, masked: bool = True, workers: int | None = None
+    ) -> np.ndarray:
+        """Screens from coefficients: inverse ``rfft2``, cropped to ``n x n``.
+
+        Parameters
+        ----------
+        coeffs : ndarray, shape (T, P, P // 2 + 1) or (P, P // 2 + 1)
+            Coefficients in the layout of :meth:`forward`.
+        masked : bool, optional
+            Set the pixels outside the pupil to zero (default).
+        workers : int, optional
+            Threads of :mod:`scipy.fft` (default 1).
+
+        Returns
+        -------
+        phase : ndarray, shape (T, n, n) or (n, n)
+            In the transform's float type.
+        """
+        coeffs = np.asarray(coeffs)
+        if coeffs.shape[-2:] != self.coeff_shape:
+            raise ValueError(
+                f"coeffs must end in {self.coeff_shape}, got {coeffs.shape}; use forward()"
+            )
+        coeffs = coeffs.astype(self.complex_dtype, copy=False)
+        if self.method == "masked":
+            phase = scipy.fft.irfft2(coeffs, s=(self.n, self.n), workers=workers)
+        else:
+            # Only rows and columns [0, n) of the padded grid are wanted.
+            rows = scipy.fft.ifft(coeffs, axis=-2, workers=workers)[..., : self.n, :]
+            phase = scipy.fft.irfft(rows, n=self.size, axis=-1, workers=workers)[..., : self.n]
+        if masked:
+            phase = phase * self.pupil
+        return phase
+
+
+def edge_transform(
+    pupil: np.ndarray,
+    *,
+    diameter: float,
+    method: EdgeMethod = "harmonic",
+    pad_factor: float = 2.0,
+    dtype: type | np.dtype = np.float64,
+) -> EdgeTransform:
+    """Build the screen-to-coefficient transform of PFC for one pupil.
+
+    Parameters
+    ----------
+    pupil : ndarray of bool, shape (n, n)
+        Measured pixels.
+    diameter : float
+        Side of the ``n x n`` screen in metres.
+    method : {"harmonic", "biharmonic", "masked"}, optional
+        Smooth extension outside the pupil (see the module docstring), or the plain
+        masked FFT on the ``n x n`` grid.
+    pad_factor : float, optional
+        Side of the periodic grid over ``n`` (default 2: 96 x 96 for 48 x 48 screens);
+        ignored for ``"masked"``. Rounded to an even size.
+    dtype : {numpy.float64, numpy.float32}, optional
+        Float type of the per-frame computation. float32 halves the cost of the FFTs;
+        its rounding (1e-7 relative) is far below any prediction error.
+
+    Returns
+    -------
+    EdgeTransform
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> pupil = lf.circular_mask(16, 2.0, grid_diameter_m=2.0)
+    >>> tr = lf.transforms.edge_transform(pupil, diameter=2.0)
+    >>> tr.size, tr.grid_diameter_m, tr.coeff_shape
+    (32, 4.0, (32, 17))
+    >>> phase = np.random.default_rng(0).normal(size=(3, 16, 16))
+    >>> back = tr.inverse(tr.forward(phase))
+    >>> bool(np.allclose(back, phase * pupil))
+    True
+    """
+    if method not in EDGE_METHODS:
+        raise ValueError(f"method must be one of {EDGE_METHODS}, got {method!r}")
+    pupil = np.asarray(pupil)
+    if pupil.ndim != 2 or pupil.shape[0] != pupil.shape[1]:
+        raise ValueError(f"pupil must be a square 2-D mask, got shape {pupil.shape}")
+    pupil = pupil.astype(bool)
+    if not pupil.any():
+        raise ValueError("pupil is empty; pass a mask with pixels set")
+    n = pupil.shape[0]
+    pixel = check_positive(diameter, "diameter") / n
+    dtype = np.dtype(dtype)
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+    pupil_flat = np.flatnonzero(pupil)
+    if method == "masked":
+        return EdgeTransform(
+            n=n,
+            size=n,
+            method=method,
+            pupil=pupil,
+            pixel_scale_m=pixel,
+            _pupil_flat=pupil_flat,
+            _band=np.zeros(0, dtype=int),
+            dtype=dtype,
+            _weights=np.zeros((0, pupil_flat.size), dtype=dtype),
+            _weights_t=np.zeros((pupil_flat.size, 0), dtype=dtype),
+            _inv_symbol=np.ones((n, n // 2 + 1), dtype=dtype),
+            _stencil=(),
+            _interior_mask=pupil.astype(dtype),
+            _reach=0,
+        )
+    pad_factor = check_positive(pad_factor, "pad_factor")
+    size = 2 * int(np.ceil(pad_factor * n / 2))
+    stencil = _stencil(method)
+    reach = max(max(abs(dy), abs(dx)) for dy, dx, _ in stencil)
+    if size < n + 2 * reach:
+        raise ValueError(
+            f"pad_factor={pad_factor} leaves no room outside the screen; use pad_factor >= "
+            f"{(n + 2 * reach) / n:.2f} (2 is the default)"
+        )
+    # Interior I: pupil pixels whose whole stencil lies in the pupil (and in the screen).
+    padded = np.zeros((n + 2 * reach, n + 2 * reach), dtype=bool)
+    padded[reach:-reach, reach:-reach] = pupil
+    interior = pupil.copy()
+    for dy, dx, _ in stencil:
+        interior &= padded[reach + dy : reach + dy + n, reach + dx : reach + dx + n]
+    band = pupil & ~interior
+    if not band.any():
+        raise ValueError("the pupil has no edge pixels; use method='masked' for a full grid")
+    interior_flat = np.flatnonzero(interior)
+    band_flat = np.flatnonzero(band)
+
+    sigma = _symbol(method, size)
+    inv_symbol = np.zeros_like(sigma)
+    inv_symbol.flat[1:] = 1.0 / sigma.flat[1:]
+    green = np.fft.irfft2(inv_symbol, s=(size, size))  # zero-mean periodic Green's function
+
+    def green_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        ya, xa = np.divmod(a, n)
+        yb, xb = np.divmod(b, n)
+        return green[(ya[:, None] - yb[None, :]) % size, (xa[:, None] - xb[None, :]) % size]
+
+    n_band = band_flat.size
+    system = np.zeros((n_band + 1, n_band + 1))
+    system[:n_band, :n_band] = green_between(band_flat, band_flat)
+    system[:n_band, n_band] = 1.0
+    system[n_band, :n_band] = 1.0
+
+    # Right-hand side as a linear map of the pupil values phi_S:
+    # [phi_B - G_BI Lop_I phi_S ; -1^T Lop_I phi_S].
+    position = np.full(n * n, -1)
+    position[pupil_flat] = np.arange(pupil_flat.size)
+    lop = np.zeros((interior_flat.size, pupil_flat.size))
+    ys, xs = np.divmod(interior_flat, n)
+    for dy, dx, w in stencil:
+        lop[np.arange(interior_flat.size), position[(ys + dy) * n + (xs + dx)]] += w
+    rhs = np.zeros((n_band + 1, pupil_flat.size))
+    rhs[np.arange(n_band), position[band_flat]] = 1.0
+    rhs[:n_band] -= green_between(band_flat, interior_flat) @ lop
+    rhs[n_band] = -lop.sum(axis=0)
+    weights = np.linalg.solve(system, rhs)
+    return EdgeTransform(
+        n=n,
+        size=size,
+        method=method,
+        pupil=pupil,
+        pixel_scale_m=pixel,
+        _pupil_flat=pupil_flat,
+        _band=band_flat,
+        dtype=dtype,
+        _weights=np.ascontiguousarray(weights, dtype=dtype),
+        _weights_t=np.ascontiguousarray(weights.T, dtype=dtype),
+        _inv_symbol=inv_symbol.astype(dtype),
+        _stencil=tuple(stencil),
+        _interior_mask=interior.astype(dtype),
+        _reach=reach,
+    )
+
+
+def extend(phase: np.ndarray, transform: EdgeTransform) -> np.ndarray:
+    """The extended ``P x P`` screens themselves (for plots and checks).
+
+    Parameters
+    ----------
+    phase : ndarray, shape (T, n, n) or (n, n)
+        Screens in nm.
+    transform : EdgeTransform
+        From :func:`edge_transform`.
+
+    Returns
+    -------
+    ndarray, float64, shape (T, P, P) or (P, P)
+        Equal to ``phase`` on the pupil (at ``[0:n, 0:n]``) and smooth elsewhere.
+    """
+    coeffs = transform.forward(phase)
+    return scipy.fft.irfft2(coeffs, s=(transform.size, transform.size))
