@@ -61,17 +61,15 @@ def _state_space_vs_polynomials(pfc: lf.PFC, n_per_order: int = 3) -> str:
     by_order: dict[int, list[tuple[int, int]]] = {}
     for l in index:
         for k in index:
-            mode = (2 * int(k), 2 * int(l))
-            order = int(pfc._mode_filter(mode)[0].size)
+            mode = (int(k), int(l))  # the screen's mode
+            order = int(pfc._mode_filter(pfc.mode_grid_.to_model(mode))[0].size)
             if len(by_order.setdefault(order, [])) < n_per_order:
                 by_order[order].append(mode)
     parts = []
     for order in sorted(by_order):
         worst_ss = worst_tf = 0.0
         for mode in by_order[order]:
-            alpha, gain, conjugate = pfc._mode_filter(mode)
-            if conjugate:
-                alpha, gain = np.conj(alpha), np.conj(gain)
+            alpha, gain = pfc._mode_filter(pfc.mode_grid_.to_model(mode))
             f = (np.eye(order) - np.outer(gain, np.ones(order))) * alpha
             direct = np.array(
                 [zz * (alpha**pfc.lag) @ np.linalg.solve(zz * np.eye(order) - f, gain) for zz in z]

@@ -315,7 +315,7 @@ def _case(profile: str, n_train: int, local_radius: int | None, quick: bool) -> 
     }
 
 
-STUDY = {  # DESIGN.md: (quasi-integrator nm, EOF nm, EOF / integrator)
+STUDY = {  # the reference study: (quasi-integrator nm, EOF nm, EOF / integrator)
     "single-7": (6.45, 1.75),
     "single-14": (12.84, 0.67),
     "maunakea": (36.84, 7.19),

@@ -4,13 +4,15 @@ Fourier modes on a circular pupil
 
 Predictive Fourier control works on the spatial Fourier modes of the wavefront. This
 example decomposes simulated screens on the study's 8 m circular pupil (48 x 48 pixels)
-with :func:`lqgfourier.fourier.decompose`, shows the Hermitian half that carries all the
-information of a real screen, draws one mode's shape on the pupil, checks the round trip
-through :func:`lqgfourier.fourier.reconstruct`, and finds a frozen-flow layer's peak in a
-mode's temporal spectrum at the wind frequency ``nu = -(k vx + l vy) / D``, with that
-sign.
+with :func:`lqgfourier.transforms.decompose <lqgfourier.transforms.fourier.decompose>`,
+shows the Hermitian half that carries all the information of a real screen, draws one
+mode's shape on the pupil, checks the round trip through
+:func:`lqgfourier.transforms.reconstruct <lqgfourier.transforms.fourier.reconstruct>`, and
+finds a frozen-flow layer's peak in a mode's temporal spectrum at the wind frequency
+``nu = -(k vx + l vy) / D``, with that sign.
 
-The convention (numpy's ``fft2`` sign, ``k`` along x, the last array axis):
+The convention (:doc:`/conventions`: numpy's ``fft2`` sign, ``k`` along x, the last array
+axis):
 ``c[k, l](t) = sum phi(x, y, t) exp(-2 pi i (k x + l y) / N)``, stored in numpy's FFT
 layout ``coeffs[..., l % N, k % N]``.
 """
@@ -31,8 +33,8 @@ print(f"wind (vx, vy) = ({layer.vx}, {layer.vy}) m/s")
 # ----------------------------------------
 # The coefficients of the masked screens (left: their mean power, centred on mode
 # (0, 0)). A real screen gives ``c[-k, -l] = conj(c[k, l])``, so the modes of
-# :func:`lqgfourier.fourier.hermitian_half` (right) carry everything: PFC fits only those
-# and gives each partner the conjugate model.
+# :func:`lqgfourier.transforms.hermitian_half <lqgfourier.transforms.fourier.hermitian_half>`
+# (right) carry everything: PFC fits only those and gives each partner the conjugate model.
 
 coeffs = lf.transforms.decompose(screens.phase[:2000], pupil)  # (2000, 48, 48) complex, nm
 kk, ll = lf.transforms.mode_grid(n)  # k and l of every cell of the FFT layout
@@ -91,12 +93,12 @@ axes[0].set_ylabel("y (pixels)")
 # -------------------------------
 # A layer moving at ``(vx, vy)`` turns coefficient ``c[k, l]`` by
 # ``exp(-2 pi i (k vx + l vy) dt / D)`` per frame, a tone at
-# ``nu = -(k vx + l vy) / D`` Hz (:func:`lqgfourier.fourier.wind_frequency_hz`). Left: that
-# frequency for every mode under the 14 m/s wind. Right: the Welch PSD of the study's mode
-# (-19, -15) and of its conjugate (19, 15), each with its own ``nu`` dotted in its colour:
-# (-19, -15) peaks at +30 Hz, where ``-(k vx + l vy) / D`` puts it, and its conjugate at
-# -30 Hz. The strong 0 Hz peak is the masked FFT's leakage of the large low-order
-# turbulence into every mode.
+# ``nu = -(k vx + l vy) / D`` Hz (:func:`~lqgfourier.transforms.fourier.wind_frequency_hz`,
+# :doc:`/conventions`). Left: that frequency for every mode under the 14 m/s wind. Right:
+# the Welch PSD of the study's mode (-19, -15) and of its conjugate (19, 15), each with its
+# own ``nu`` dotted in its colour: (-19, -15) peaks at +30 Hz, where ``-(k vx + l vy) / D``
+# puts it, and its conjugate at -30 Hz. The strong 0 Hz peak is the masked FFT's leakage of
+# the large low-order turbulence into every mode.
 
 nu_map = lf.transforms.wind_frequency_hz(kk, ll, layer.vx, layer.vy, screens.diameter)
 fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)

@@ -8,14 +8,16 @@ pseudo-open-loop signal (the disturbance the loop would have seen uncorrected) i
 ``OpenLoop = Centroid[1:] + Commands[:-1]``, where ``Centroid`` is the on-sky residual
 under Keck's integrator and ``Commands`` the tip/tilt commands.
 
-:func:`lqgfourier.battle.run_telemetry_battle` fits the quasi-integrator, a leaky
-integrator, PFC and EOF on the first half and replays them at a lag of two frames on the
-second half, next to the residual Keck's own loop left. On tip/tilt, the peaks PFC fits
+:func:`lqgfourier.experiments.run_telemetry_battle
+<lqgfourier.experiments.telemetry_battle.run_telemetry_battle>` fits the quasi-integrator,
+a leaky integrator, PFC and EOF on the first half and replays them at a lag of two frames
+on the second half, next to the residual Keck's own loop left. On tip/tilt, the peaks PFC fits
 in the spectrum are telescope vibrations, not wind layers.
 
 The data are found through ``$LQGFOURIER_KECK_DIR`` or the default search of
-:func:`lqgfourier.telemetry.keck_directory` (``../shared/data/keck_tt`` next to the
-repository). Without them this example says so and stops.
+:func:`lqgfourier.telemetry.keck_directory <lqgfourier.telemetry.keck.keck_directory>`
+(``../shared/data/keck_tt`` next to the repository). Without them this example says so and
+stops.
 """
 
 import matplotlib.pyplot as plt

@@ -23,8 +23,9 @@ EOF of that day) with::
 Rerunning it gives the same numbers up to BLAS rounding, unless the predictors change.
 
 For scale: the frame-to-frame change of this atmosphere is 8.5 nm RMS per pupil pixel
-(:func:`lqgfourier.noise.signal_rms`), so 1, 5 and 20 nm of noise are signal-to-noise
-ratios of 8.5, 1.7 and 0.43 in the sense of :func:`lqgfourier.add_wfs_noise`.
+(:func:`lqgfourier.evaluation.signal_rms <lqgfourier.evaluation.noise.signal_rms>`), so 1, 5
+and 20 nm of noise are signal-to-noise ratios of 8.5, 1.7 and 0.43 in the sense of
+:func:`lqgfourier.add_wfs_noise`.
 
 .. [Fowler2022] J. Fowler, M. van Kooten, R. Jensen-Clem, "Battle of the predictive
    wavefront controls", Proc. SPIE 12185 (2022).

@@ -8,7 +8,7 @@ wind layers, the state-space formulations (the reduced open-loop one and the ref
 study's closed-loop one), the steady-state Kalman gain from the discrete algebraic Riccati
 equation (DARE), the filter's transfer function, and a short replay against the
 quasi-integrator. Finally :class:`lqgfourier.PFC` does all of it for every mode of
-simulated frozen-flow screens, with the pupil-edge handling of :mod:`lqgfourier.edge`.
+simulated frozen-flow screens, with the pupil-edge handling of :mod:`lqgfourier.transforms.edge`.
 """
 
 import matplotlib.pyplot as plt
@@ -78,8 +78,9 @@ print(f"theoretical lag-2 error variance: {expected:.4f}")
 # %%
 # Replay: the batched filter against the quasi-integrator
 # -------------------------------------------------------
-# :class:`lqgfourier.kalman.FilterBank` runs the steady-state filter of many modes at
-# once (here one); its prediction after frame ``t`` is the estimate of frame ``t + 2``.
+# :class:`lqgfourier.kalman.FilterBank <lqgfourier.kalman.bank.FilterBank>` runs the
+# steady-state filter of many modes at once (here one); its prediction after frame ``t`` is
+# the estimate of frame ``t + 2``.
 
 bank = kalman.filter_bank([layers], lag=2)
 prediction = bank.run(measured[:, None])[:, 0]

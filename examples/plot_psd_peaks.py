@@ -11,9 +11,10 @@ and the expected wind frequencies. It then identifies the wind layer jointly fro
 peaks of all modes and counts the modes whose peak lies within 2 Hz of the expected one
 (the study's table "Successful peak identifications").
 
-The screens come from :func:`lqgfourier.atmosphere.simulate` (48 x 48 pixels over 8 m,
-0.5 ms frames, 10 000 frames as in the study) and are cached on disk, so a second run is
-fast. The Fourier coefficients are the plain masked FFT of the pupil.
+The screens come from
+:func:`lqgfourier.atmosphere.simulate <lqgfourier.atmosphere.frozen_flow.simulate>` (48 x 48
+pixels over 8 m, 0.5 ms frames, 10 000 frames as in the study) and are cached on disk, so a
+second run is fast. The Fourier coefficients are the plain masked FFT of the pupil.
 """
 
 import matplotlib.pyplot as plt

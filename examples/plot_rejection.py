@@ -28,13 +28,12 @@ pfc = lf.PFC(lag=2, progress=False).fit(train)
 eof = lf.EOF(lag=2, n_history=3, local_radius=2).fit(train[:3_000])
 
 # %%
-# PFC works on a padded grid (its pupil-edge handling), where the screen's mode ``(k, l)``
-# is mode ``(s k, s l)`` with ``s`` the padding factor.
+# Every predictor names the screen's own mode ``(k, l)``; PFC's padded model grid (its
+# pupil-edge handling) stays behind ``grid="model"``.
 
-stride = pfc.transform_.size // screens.n
 modes = {
     "integrator": (integrator, mode),
-    "PFC": (pfc, (stride * mode[0], stride * mode[1])),
+    "PFC": (pfc, mode),
     "EOF (local, r = 2)": (eof, mode),
 }
 freqs = np.linspace(-1000.0, 1000.0, 4001)

@@ -59,7 +59,8 @@ ax.set_title(f"quasi-integrator, mean {result['integrator'].mean_nm:.2f} nm")
 # -----------------------------
 # ``"single-7"`` and ``"single-14"`` are one layer each; ``"maunakea"`` is the seven-layer
 # profile of Neyman (2004), its Cn2 values used as relative weights scaled to the same r0,
-# its wind directions drawn from the seed. :func:`lqgfourier.atmosphere.profile` returns
+# its wind directions drawn from the seed.
+# :func:`lqgfourier.atmosphere.profile <lqgfourier.atmosphere.profiles.profile>` returns
 # the layers a preset simulates. The two single layers start from the same screen (the
 # same seed); only their winds differ.
 

@@ -30,13 +30,8 @@ class ComplexFilter(lf.BasePredictor):
         self.den = den
         self.lag = lag
 
-    def fit(self, data: lf.DataSet) -> ComplexFilter:
-        self._fit_metadata(data)
-        self.reset()
-        return self
-
-    def predict(self, data: lf.DataSet) -> np.ndarray:
-        raise NotImplementedError
+    def _fit(self, data: lf.DataSet) -> None:
+        pass
 
     def _coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         n = np.asarray(self.num, dtype=complex)
@@ -44,7 +39,7 @@ class ComplexFilter(lf.BasePredictor):
         size = max(n.size, d.size)
         return np.pad(n, (0, size - n.size)), np.pad(d, (0, size - d.size))
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
+    def _step(self, frame: np.ndarray) -> np.ndarray:
         n, d = self._coefficients()
         self._x.insert(0, np.asarray(frame, dtype=complex))
         y = sum(n[j] * self._x[j] for j in range(min(len(self._x), n.size)))
@@ -53,12 +48,11 @@ class ComplexFilter(lf.BasePredictor):
         self._y.insert(0, y)
         return np.array(y)
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         self._x: list[np.ndarray] = []
         self._y: list[np.ndarray] = []
 
-    def transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
-        self._check_mode(mode)
+    def _transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
         n, d = self._coefficients()
         cross = np.convolve(n, np.conj(d))
         dd = np.convolve(d, np.conj(d)).real
@@ -291,13 +285,13 @@ def test_margin_map_on_screens_and_modes() -> None:
 def test_margin_map_matches_single_mode_margins_for_mixed_filters() -> None:
     # A map over modes whose filters differ in order and in being real or complex.
     class PerMode(ComplexFilter):
-        def transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
-            index = self._check_mode(mode)
+        def _transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
+            index = mode
             if index == 0:
                 return control.tf([0.4, 0, 0], [1, -1, 0.4], self.dt_)
             self.num = [0.3 + 0.2j * index, 0.1j]
             self.den = [1.0, -0.9 * np.exp(0.5j * index)]
-            return super().transfer_function(mode)
+            return super()._transfer_function(mode)
 
     p = PerMode().fit(_modes(3))
     mm = lf.margin_map(p)
@@ -358,7 +352,7 @@ def test_bad_inputs() -> None:
             self.tf = tf
             self.lag = lag
 
-        def transfer_function(self, mode: lf.predictors.ModeLike) -> Any:
+        def _transfer_function(self, mode: lf.predictors.ModeLike) -> Any:
             return self.tf
 
     cases = [
@@ -385,17 +379,7 @@ class KalmanLike(lf.BasePredictor):
         self.as_tf = as_tf
         self.lag = lag
 
-    def fit(self, data: lf.DataSet) -> KalmanLike:
-        self._fit_metadata(data)
-        return self
-
-    def predict(self, data: lf.DataSet) -> np.ndarray:
-        raise NotImplementedError
-
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def reset(self) -> None:
+    def _fit(self, data: lf.DataSet) -> None:
         pass
 
     @staticmethod
@@ -405,16 +389,20 @@ class KalmanLike(lf.BasePredictor):
         f = (np.eye(9) - np.outer(k, np.ones(9))) @ np.diag(alpha)
         return f, k, alpha**2
 
-    def transfer_function(self, mode: lf.predictors.ModeLike) -> Any:
-        self._check_mode(mode)
+    def _system(self) -> Any:
         f, k, h = self.matrices()
 
         def real(m: np.ndarray) -> np.ndarray:
             m = np.atleast_2d(m)
             return np.block([[m.real, -m.imag], [m.imag, m.real]])
 
-        sys = control.ss(real(f), real(k[:, None]), real(h @ f), real(np.array([[h @ k]])), DT)
-        return control.ss2tf(sys) if self.as_tf else sys
+        return control.ss(real(f), real(k[:, None]), real(h @ f), real(np.array([[h @ k]])), DT)
+
+    def _state_space(self, mode: lf.predictors.ModeLike) -> Any:
+        return None if self.as_tf else self._system()
+
+    def _transfer_function(self, mode: lf.predictors.ModeLike) -> Any:
+        return control.ss2tf(self._system())
 
 
 def test_state_space_filters_are_evaluated_accurately() -> None:
@@ -434,7 +422,7 @@ def test_state_space_filters_are_evaluated_accurately() -> None:
 def test_state_space_margins_match_python_control_closed_loops() -> None:
     p = KalmanLike().fit(_modes())
     m = lf.stability_margins(p, mode=0)
-    hss = p.transfer_function(0)  # real form, 2 in / 2 out
+    hss = p.filter_system(0)  # the state space in real form, 2 in / 2 out
     shift = np.array([[0.0, 0.0], [1.0, 0.0]])  # two frames of delay on each of (Re, Im)
     delay = control.ss(
         np.kron(np.eye(2), shift),
@@ -525,9 +513,7 @@ def _impulse_dft(p: lf.PFC, mode: tuple[int, int], freqs: np.ndarray) -> np.ndar
     slowest closed-loop pole has decayed below 1e-14."""
     from lqgfourier.kalman import bank_from_gains
 
-    alpha, gain, conjugate = p._mode_filter(mode)
-    if conjugate:
-        alpha, gain = np.conj(alpha), np.conj(gain)
+    alpha, gain = p._mode_filter(p.mode_grid_.to_model(mode))
     f = (np.eye(alpha.size) - np.outer(gain, np.ones(alpha.size))) * alpha
     radius = float(np.max(np.abs(np.linalg.eigvals(f))))
     # A single noise-free term has F = 0: its impulse response is one sample.
@@ -548,10 +534,9 @@ def test_pfc_state_space_is_the_running_filter(
     # at most (the analysis' evaluation of it: 3e-14). The polynomial transfer function
     # agrees on the low-order modes (measured up to 3e-10 with 3 terms) but not on the
     # high-order ones (2e-2 to 1.6 relative), which is why the analysis uses state_space.
-    pfc, screens = single_layer_pfc
-    stride = pfc.transform_.size // screens.n  # type: ignore[attr-defined]
-    modes = [(stride * k, stride * l) for k in range(-8, 8) for l in range(-8, 8)]
-    n_terms = {m: pfc._mode_filter(m)[0].size for m in modes}
+    pfc, _ = single_layer_pfc
+    modes = [(k, l) for k in range(-8, 8) for l in range(-8, 8)]
+    n_terms = {m: pfc._mode_filter(pfc.mode_grid_.to_model(m))[0].size for m in modes}
     high = sorted(modes, key=lambda m: -n_terms[m])[:3]
     low = [*[m for m in modes if n_terms[m] <= 3 and m != (0, 0)][:3], (0, 0)]
     assert min(n_terms[m] for m in high) >= 8
@@ -561,7 +546,7 @@ def test_pfc_state_space_is_the_running_filter(
         sys = pfc.state_space(mode)
         # Complex terms: the real form, 2 states each; real terms: 1 state each. (0, 0) has
         # real coefficients (its terms are real or come in conjugate pairs): SISO.
-        alpha = pfc._mode_filter(mode)[0]
+        alpha = pfc._mode_filter(pfc.mode_grid_.to_model(mode))[0]
         assert sys.dt == DT
         assert sys.nstates == (2 if np.any(alpha.imag) else 1) * n_terms[mode]
         assert (sys.ninputs, sys.noutputs) == ((1, 1) if mode == (0, 0) else (2, 2))
@@ -591,12 +576,11 @@ def test_pfc_single_layer_resolved_peak(single_layer_pfc: tuple[lf.PFC, lf.Scree
     # 0.017 with the layer-only model, 0.068, 0.092, 0.131, 0.076 with the PSD fits.
     pfc, screens = single_layer_pfc
     integrator = lf.Integrator(lag=2).fit(screens)
-    stride = pfc.transform_.size // screens.n  # type: ignore[attr-defined]
     resolution = 1 / (1024 * DT)
     for k, l in [(-3, -2), (-2, 2), (2, -3), (0, 3)]:
         nu = float(lf.transforms.wind_frequency_hz(k, l, 2.0, 13.5, screens.diameter))
         assert abs(nu) > 4 * resolution  # resolved: well away from the DC peak
-        r_pfc = abs(lf.rejection(pfc, nu, mode=(stride * k, stride * l)))
+        r_pfc = abs(lf.rejection(pfc, nu, mode=(k, l)))
         r_int = abs(lf.rejection(integrator, nu, mode=(k, l)))
         assert r_pfc <= 0.3 * r_int, (k, l, r_pfc / r_int)
 
@@ -636,13 +620,12 @@ def test_pfc_single_layer_stable_on_every_mode(
     assert np.all(np.isfinite(margins.gain_margin_upper))
     # python-control's closed loop, from the state space, crosses the unit circle at the
     # margin map's gain limit on the least robust mode (and a typical one).
-    stride = pfc.transform_.size // 16  # type: ignore[attr-defined]
     index = lf.transforms.mode_index(16)
     for row, col in [
         np.unravel_index(np.argmin(margins.gain_margin_upper), (16, 16)),
         (3, 13),
     ]:
-        mode = (stride * int(index[col]), stride * int(index[row]))
+        mode = (int(index[col]), int(index[row]))
         g_up = float(margins.gain_margin_upper[row, col])
         sys = pfc.state_space(mode)
         assert _unit_delay_feedback_radius(sys, pfc.lag, 1.0) < 1.0

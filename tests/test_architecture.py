@@ -164,3 +164,19 @@ def test_one_registry_serves_the_cli_and_the_experiments(monkeypatch):
     assert registry.predictor_class("recorder") is Recorder
     with pytest.raises(ValueError, match="unknown predictor 'nope'; registered: integrator"):
         registry.predictor_class("nope")
+
+
+def test_no_module_is_shadowed_by_a_name_of_its_package():
+    # lqgfourier.kalman.filter_bank must be one thing: a module or the function.
+    import importlib
+
+    clashes = []
+    for name in MODULES:
+        package, _, leaf = name.rpartition(".")
+        if package not in MODULES:
+            continue
+        parent = importlib.import_module(package)
+        exported = leaf in getattr(parent, "__all__", ())
+        if exported and not isinstance(getattr(parent, leaf), type(lf)):
+            clashes.append(name)
+    assert clashes == []

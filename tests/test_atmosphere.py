@@ -29,7 +29,7 @@ def _best_shift(a: np.ndarray, b: np.ndarray, max_shift: int) -> tuple[int, int]
 
 @pytest.mark.parametrize(("vx", "vy"), [(10.0, 0.0), (0.0, 10.0), (-10.0, 5.0), (5.0, -10.0)])
 def test_wind_moves_turbulence_towards_plus_velocity(vx: float, vy: float) -> None:
-    # DESIGN.md: phi(x, y, t + s) = phi(x - vx s, y - vy s, t), x the last axis. With
+    # docs/conventions.rst: phi(x, y, t + s) = phi(x - vx s, y - vy s, t), x the last axis. With
     # 48 px over 8 m and frames 0.01 s apart, 10 m/s is 0.6 px per frame: 10 frames later
     # the content has moved by (vx, vy) * 0.1 s / (1/6 m) = (6, 6) px per 10 m/s.
     s = simulate([Layer(vx, vy)], n_frames=11, dt=0.01, seed=7, cache=False, progress=False)

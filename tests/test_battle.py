@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 
 import numpy as np
@@ -93,6 +94,11 @@ def test_battle_report_files(tiny_battle, tmp_path) -> None:
     with (tmp_path / "battle.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert [r["predictor"] for r in rows] == ["integrator", "leaky", "pfc", "eof", "eof-local"]
+    saved = json.loads((tmp_path / "battle.json").read_text())
+    assert saved["rows"] == tiny_battle.rows()
+    assert saved["preset"] == "tiny" and saved["sizes"]["n_train_eof"] == 1100
+    assert saved["wall_time_s"] == tiny_battle.seconds
+    assert saved["command"] == "lqgfourier battle" and saved["atmospheres"] == ["single-14"]
     assert "Wind identification: single-14" in md
     assert "bilinear-interpolation estimate" in md
 
@@ -156,6 +162,14 @@ def test_keck_telemetry_targets(tmp_path) -> None:
     assert result["on-sky"].mean_nm == pytest.approx(expected[scored].mean(), rel=1e-9)
     paths = write_telemetry_report(outcome, tmp_path)
     assert "on-sky" in paths.markdown.read_text() and (tmp_path / "psd.png").is_file()
+    saved = json.loads((tmp_path / "telemetry.json").read_text())
+    assert [r["name"] for r in saved["rows"]] == list(result.rms_nm)
+    assert {r["name"]: r["ratio"] for r in saved["rows"]}["eof"] == result["eof"].ratio
+    assert (saved["n_train"], saved["n_test"], saved["lag"]) == (
+        outcome.train.n_frames,
+        outcome.test.n_frames,
+        2,
+    )
 
 
 def test_telemetry_bad_input() -> None:

@@ -1,9 +1,9 @@
 """Causality of every predictor: predictions for frames < t0 + lag ignore frames >= t0.
 
-DESIGN.md: ``predict(data)[t]`` uses frames ``<= t - lag`` only. Perturbing the frames from
-``t0`` on must leave every prediction for frames ``< t0 + lag`` unchanged (bit for bit), and
-must change some later prediction (otherwise the test could not fail for a predictor that
-ignores its input).
+docs/conventions.rst: ``predict(data)[t]`` uses frames ``<= t - lag`` only. Perturbing the
+frames from ``t0`` on must leave every prediction for frames ``< t0 + lag`` unchanged (bit
+for bit), and must change some later prediction (otherwise the test could not fail for a
+predictor that ignores its input).
 
 Every predictor joins by adding a factory to ``PREDICTOR_FACTORIES``: a callable
 ``(lag) -> unfitted predictor``. Each is checked on Screens and on Modes.

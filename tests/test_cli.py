@@ -14,7 +14,7 @@ import pytest
 
 import lqgfourier as lf
 from lqgfourier import cli
-from lqgfourier.cli import main as cli_main
+from lqgfourier.cli import app as cli_app
 from lqgfourier.io import load_dataset, read_json, save_dataset, sidecar_path
 from lqgfourier.predictors import registry
 
@@ -331,7 +331,7 @@ def test_simulate_refuses_a_folder(capsys: pytest.CaptureFixture[str], tmp_path:
 def test_a_new_subcommand_is_one_registration(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(cli_main, "SUBCOMMANDS", dict(cli_main.SUBCOMMANDS))
+    monkeypatch.setattr(cli_app, "SUBCOMMANDS", dict(cli_app.SUBCOMMANDS))
 
     def configure(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--times", type=int, default=1)
@@ -340,7 +340,7 @@ def test_a_new_subcommand_is_one_registration(
         print("hello " * args.times)
         return 0
 
-    cli_main.SUBCOMMANDS["hello"] = cli.Subcommand(
+    cli_app.SUBCOMMANDS["hello"] = cli.Subcommand(
         "hello", "say hello", "Says hello.", "  lqgfourier hello", configure, execute
     )
     code, out, _ = run(capsys, "hello", "--times", "2")
@@ -352,7 +352,7 @@ def test_a_new_subcommand_is_one_registration(
 def test_user_errors_raised_by_a_command_and_ctrl_c(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(cli_main, "SUBCOMMANDS", dict(cli_main.SUBCOMMANDS))
+    monkeypatch.setattr(cli_app, "SUBCOMMANDS", dict(cli_app.SUBCOMMANDS))
 
     def fail(args: argparse.Namespace) -> int:
         raise ValueError("first line\nsecond line")
@@ -360,8 +360,8 @@ def test_user_errors_raised_by_a_command_and_ctrl_c(
     def interrupt(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
-    cli_main.SUBCOMMANDS["fail"] = cli.Subcommand("fail", "h", "d", "e", lambda p: None, fail)
-    cli_main.SUBCOMMANDS["stop"] = cli.Subcommand("stop", "h", "d", "e", lambda p: None, interrupt)
+    cli_app.SUBCOMMANDS["fail"] = cli.Subcommand("fail", "h", "d", "e", lambda p: None, fail)
+    cli_app.SUBCOMMANDS["stop"] = cli.Subcommand("stop", "h", "d", "e", lambda p: None, interrupt)
     code, _, err = run(capsys, "fail")
     assert_one_line_error(code, err, "first line second line")
     code, _, err = run(capsys, "stop")

@@ -36,24 +36,18 @@ class ConstantGain(lf.BasePredictor):
         self.c = c
         self.lag = lag
 
-    def fit(self, data: lf.DataSet) -> ConstantGain:
-        self._fit_metadata(data)
-        return self
+    def _fit(self, data: lf.DataSet) -> None:
+        pass
 
-    def predict(self, data: lf.DataSet) -> np.ndarray:
-        self._check_predict_data(data)
+    def _predict(self, data: lf.DataSet) -> np.ndarray:
         out = self._nan_output(data)
         out[self.lag :] = self.c * data.array[: -self.lag]
         return out
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        return self.c * self._check_frame(frame)
+    def _step(self, frame: np.ndarray) -> np.ndarray:
+        return self.c * frame
 
-    def reset(self) -> None:
-        pass
-
-    def transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
-        self._check_mode(mode)
+    def _transfer_function(self, mode: lf.predictors.ModeLike) -> control.TransferFunction:
         re, im = float(np.real(self.c)), float(np.imag(self.c))
         return control.tf([[[re], [-im]], [[im], [re]]], [[[1.0], [1.0]], [[1.0], [1.0]]], DT)
 

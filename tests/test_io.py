@@ -292,7 +292,7 @@ def test_interrupted_save_leaves_no_stale_pairing(
     tmp_path: Path, screens: lf.Screens, modes: lf.Modes, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     path = save_dataset(modes, tmp_path / "run")
-    import lqgfourier.io as io_module
+    import lqgfourier.io.dataset as io_module
 
     def fail(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt

@@ -105,7 +105,7 @@ def test_repeated_layers_match_filterpy() -> None:
 def test_direct_update_path_matches_filterpy(monkeypatch: pytest.MonkeyPatch) -> None:
     # Modes whose eigenvectors are ill-conditioned run the direct update; force every mode
     # onto that path by lowering the condition threshold.
-    monkeypatch.setattr(kalman, "_MAX_CONDITION", 0.0)
+    monkeypatch.setattr(lf.kalman.bank, "_MAX_CONDITION", 0.0)
     models = _models(16)
     bank = kalman.filter_bank(models, lag=2)
     assert bank.n_direct == len(models)

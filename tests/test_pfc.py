@@ -270,8 +270,47 @@ def test_screens_predict_shape_warmup_and_pupil(
     assert np.all(np.isnan(pred[:2])) and not np.any(np.isnan(pred[2:]))
     assert np.all(pred[2:, ~test.pupil] == 0.0)
     assert p.transform_.size == 32 and p.fit_summary_.grid_size == 32
-    # PFC's modes: one per conjugate pair of the 32 x 32 grid, P^2 / 2 + 2.
-    assert len(p.modes_) == 32 * 32 // 2 + 2 == p.fit_summary_.n_modes
+    # Fitted: one mode per conjugate pair of the 32 x 32 model grid, P^2 / 2 + 2; named to
+    # the user: every mode of the 16 x 16 screen, partners included.
+    assert len(p.model_modes_) == 32 * 32 // 2 + 2 == p.fit_summary_.n_modes
+    assert p.modes_ == tuple(lf.transforms.ModeGrid.identity(16, 2.0).modes())
+    assert p.mode_grid_ == lf.transforms.ModeGrid(
+        n=16, diameter_m=2.0, size=32, grid_diameter_m=4.0
+    )
+
+
+def test_screens_modes_are_the_screens_own(
+    screens_fit: tuple[lf.PFC, lf.Screens, lf.Screens],
+) -> None:
+    p, _, _ = screens_fit
+    # Mode (3, -5) of the 16 x 16 screen is (6, -10) of the 32 x 32 model grid, the same
+    # spatial and temporal frequency; its partner (-3, 5) carries the conjugate terms
+    # (frequency negated, alpha conjugated, same sigma2).
+    mine = p.mode_peaks((3, -5))
+    model = p.mode_peaks((6, -10), grid="model")
+    assert {(q.k, q.l) for q in model} == {(6, -10)}
+    assert [(q.freq_hz, q.alpha, q.sigma2, q.kind) for q in mine] == [
+        (q.freq_hz, q.alpha, q.sigma2, q.kind) for q in model
+    ]
+    assert {(q.k, q.l) for q in mine} == {(3, -5)}
+    assert mine == tuple(q for q in p.peaks_ if (q.k, q.l) == (3, -5))
+    partner = p.mode_peaks((-3, 5))
+    assert [(q.freq_hz, q.alpha, q.sigma2) for q in partner] == [
+        (-q.freq_hz, np.conj(q.alpha), q.sigma2) for q in mine
+    ]
+    assert {(q.k, q.l) for q in p.peaks_} == set(p.modes_)  # every screen mode, partners too
+    # The one layer, (1.5, 4.0) m/s, puts the screen's mode at -(k vx + l vy) / D, D = 2 m.
+    nu = -(3 * 1.5 - 5 * 4.0) / 2.0
+    assert min(abs(q.freq_hz - nu) for q in mine if q.kind != "dc") < 1.0
+    # One filter, named either way.
+    z = np.exp(0.37j)
+    screen = np.asarray(p.transfer_function((3, -5))(z))
+    model = np.asarray(p.transfer_function((6, -10), grid="model")(z))
+    np.testing.assert_array_equal(screen, model)
+    with pytest.raises(ValueError, match="on the screen grid"):
+        p.transfer_function((8, 0))
+    with pytest.raises(ValueError, match="grid must be 'screen' or 'model'"):
+        p.mode_peaks((0, 0), grid="padded")  # type: ignore[arg-type]
 
 
 def test_screens_beat_the_integrator(screens_fit: tuple[lf.PFC, lf.Screens, lf.Screens]) -> None:
@@ -341,8 +380,8 @@ def test_screens_transfer_function_forms(
     np.testing.assert_allclose(b[0, 0] + 1j * b[1, 0], a[0, 0] - 1j * a[1, 0], rtol=1e-9)
     real_tf = p.transfer_function((0, 0))
     assert (real_tf.ninputs, real_tf.noutputs) == (1, 1)
-    with pytest.raises(ValueError, match="grid of its edge transform"):
-        p.transfer_function((16, 0))
+    with pytest.raises(ValueError, match="on the model grid"):
+        p.transfer_function((16, 0), grid="model")
 
 
 def test_layer_model_replaces_the_low_modes_fits(
@@ -350,7 +389,7 @@ def test_layer_model_replaces_the_low_modes_fits(
 ) -> None:
     auto, train, _ = screens_fit
     size = auto.transform_.size
-    radius = np.hypot(*np.array(auto.modes_, dtype=float).T)
+    radius = np.hypot(*np.array(auto.model_modes_, dtype=float).T)
     # "auto" records its choice and the score of every candidate cutoff.
     assert auto.layer_cutoff_ in LAYER_CUTOFFS
     assert sorted(auto.fit_summary_.cutoff_rms_nm) == sorted(LAYER_CUTOFFS)
@@ -364,7 +403,7 @@ def test_layer_model_replaces_the_low_modes_fits(
     diameter = fixed.transform_.grid_diameter_m
     for i in np.flatnonzero(below):
         (term,) = fixed.terms_[i]  # one layer, no DC term
-        k, l = fixed.modes_[i]
+        k, l = fixed.model_modes_[i]
         assert term.kind == "wind" and term.alpha_abs == pytest.approx(1 - 1e-5)
         assert term.freq_hz == pytest.approx(float(layer.frequency_hz(k, l, diameter)))
     for i in np.flatnonzero(~below):

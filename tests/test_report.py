@@ -1,11 +1,14 @@
-"""Tests of lqgfourier.report: Markdown and self-contained HTML, figures, files, parameters."""
+"""Tests of lqgfourier.reporting.report: Markdown and self-contained HTML, figures, files,
+parameters; and of the figure helpers in lqgfourier.plotting.figures."""
 
 from __future__ import annotations
 
 import base64
 import importlib.metadata
+import io
 import json
 import re
+from html.parser import HTMLParser
 
 import matplotlib
 
@@ -17,8 +20,14 @@ import pytest
 from PIL import Image
 
 import lqgfourier as lf
-from lqgfourier.plotting import write_residual_movie
-from lqgfourier.reporting import Report, ReportPaths, markdown_to_html, package_versions
+from lqgfourier.plotting import figures, write_residual_movie
+from lqgfourier.reporting import (
+    Report,
+    ReportPaths,
+    markdown_to_html,
+    package_versions,
+    source_commit,
+)
 
 TABLE = "| predictor | WFE mean (nm) |\n|---|---|\n| integrator | 12.84 |\n| pfc | 6.48 |"
 
@@ -37,6 +46,37 @@ def _figure():
 
 def _links(markdown: str) -> list[str]:
     return re.findall(r"!?\[[^\]]*\]\(([^)\s]+)\)", markdown)
+
+
+class _Tables(HTMLParser):
+    """The text of every table cell, as tables of rows, read by the standard library."""
+
+    def __init__(self, page: str) -> None:
+        super().__init__()
+        self.tables: list[list[list[str]]] = []
+        self._cell: list[str] | None = None
+        self.feed(page)
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "table":
+            self.tables.append([])
+        elif tag == "tr":
+            self.tables[-1].append([])
+        elif tag in ("td", "th"):
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[-1][-1].append("".join(self._cell).strip())
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def _rows(page: str) -> list[list[str]]:
+    return [row for table in _Tables(page).tables for row in table]
 
 
 def _data_uris(page: str) -> dict[str, list[bytes]]:
@@ -70,8 +110,11 @@ def test_full_report_markdown_html_and_files(tmp_path):
     assert "| integrator | 12.84 |" in markdown
 
     page = paths.html.read_text()
-    assert "<td>integrator</td><td>12.84</td>" in page and "<td>6.48</td>" in page
-    assert "<th>WFE mean (nm)</th>" in page
+    assert _rows(page) == [
+        ["predictor", "WFE mean (nm)"],
+        ["integrator", "12.84"],
+        ["pfc", "6.48"],
+    ]
     assert "<strong>EOF</strong>" in page
     uris = _data_uris(page)
     assert uris["image/png"] == [(out / "rms-time.png").read_bytes()]
@@ -140,9 +183,8 @@ def test_parameters_versions_and_command_line(tmp_path):
         assert "seed" in text and "quick" in text and "0.15" in text
         assert "lqgfourier battle --quick --out 'my dir'" in text
         assert numpy_version in text and "hcipy" in text and "filterpy" in text
-    page = paths.html.read_text()
-    assert "<td>seed</td><td>3</td>" in page
-    assert f"<td>numpy</td><td>{numpy_version}</td>" in page
+    rows = _rows(paths.html.read_text())
+    assert ["seed", "3"] in rows and ["numpy", numpy_version] in rows
     saved = json.loads(paths.parameters.read_text())
     assert saved["parameters"] == {
         "seed": 3,
@@ -169,59 +211,70 @@ def test_replay_table_renders_as_an_html_table():
     result = lf.replay({"integrator": lf.Integrator(lag=2).fit(train)}, test)
     report = Report("Table")
     report.add_table(result.table())
-    page = report.html()
-    summary = result["integrator"]
-    assert f"<td>{summary.mean_nm:.3g}</td>" in page
-    assert page.count("<tr>") == 2  # header and one predictor
+    rows = _rows(report.html())
+    assert len(rows) == 2  # header and one predictor
+    assert rows[1][:2] == ["integrator", f"{result['integrator'].mean_nm:.3g}"]
 
 
-def test_markdown_to_html_subset():
+def test_markdown_to_html_blocks_and_inline():
     text = "\n".join(
         [
             "## A *title* with `code`",
             "",
             "Line one",
-            "continued & <escaped>.",
+            "continued.",
             "",
             "- first",
-            "- second with [a link](https://example.org/?a=1&b=2)",
-            "",
-            "1. one",
-            "2. two",
+            "- second",
             "",
             "```python",
-            "x = '<b>' * 2  # **not bold**",
+            "x = 2 ** 3  # **not bold**",
             "```",
             "",
             "| left | centre | right |",
             "|:---|:---:|---:|",
             "| a \\| b | `c\\|d` | 3 |",
-            "",
-            "![alt text](image.png)",
-            "",
-            "## A *title* with `code`",
         ]
     )
-    page = markdown_to_html(text, resolve=lambda src: "resolved:" + src)
-    assert '<h2 id="a-title-with-code">A <em>title</em> with <code>code</code></h2>' in page
-    assert '<h2 id="a-title-with-code-1">' in page  # repeated headings get unique ids
-    assert "<p>Line one continued &amp; &lt;escaped&gt;.</p>" in page
-    assert (
-        '<ul><li>first</li><li>second with <a href="resolved:https://example.org/?a=1&amp;b=2"'
-        in page
+    page = markdown_to_html(text)
+    assert "<h2>A <em>title</em> with <code>code</code></h2>" in page
+    assert "<p>Line one\ncontinued.</p>" in page
+    assert re.search(r"<ul>\s*<li>first</li>\s*<li>second</li>\s*</ul>", page)
+    assert '<pre><code class="language-python">x = 2 ** 3  # **not bold**\n</code></pre>' in page
+    # An escaped bar is a literal bar, in code spans too (GitHub's tables).
+    assert _rows(page) == [["left", "centre", "right"], ["a | b", "c|d", "3"]]
+    for align in ("left", "center", "right"):
+        assert f'<td style="text-align:{align}">' in page
+
+
+def test_markdown_to_html_escapes_html_in_text_and_code():
+    page = markdown_to_html(
+        "Tom & Jerry <script>alert(1)</script> <b>bold?</b>\n\n`<i>` and\n\n```\n<div>\n```"
     )
-    assert "<ol><li>one</li><li>two</li></ol>" in page
-    assert (
-        "<pre><code class=\"language-python\">x = '&lt;b&gt;' * 2  # **not bold**"
-        "</code></pre>" in page
+    assert "<script" not in page and "<b>" not in page and "<div>" not in page
+    assert "Tom &amp; Jerry &lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert "<code>&lt;i&gt;</code>" in page
+    assert "<pre><code>&lt;div&gt;\n</code></pre>" in page
+
+
+def test_markdown_to_html_resolves_images_and_links():
+    embedded = {"fig.png": "data:image/png;base64,AAAA", "runs.csv": "data:text/csv;base64,eA=="}
+    calls = []
+
+    def resolve(target):
+        calls.append(target)
+        return embedded.get(target, target)
+
+    page = markdown_to_html(
+        "![alt text](fig.png)\n\n[the data](runs.csv) and [a site](https://example.org/?a=1&b=2)",
+        resolve=resolve,
     )
-    assert (
-        '<th style="text-align:left">left</th><th style="text-align:center">centre</th>'
-        '<th style="text-align:right">right</th>' in page
-    )
-    assert '<td style="text-align:left">a | b</td>' in page
-    assert '<td style="text-align:center"><code>c|d</code></td>' in page
-    assert '<img src="resolved:image.png" alt="alt text">' in page
+    assert '<img src="data:image/png;base64,AAAA" alt="alt text"' in page
+    # A link whose target was replaced keeps its file name for "save as"; others do not.
+    assert '<a href="data:text/csv;base64,eA==" download="runs.csv">the data</a>' in page
+    assert '<a href="https://example.org/?a=1&amp;b=2">a site</a>' in page
+    assert calls == ["fig.png", "runs.csv", "https://example.org/?a=1&b=2"]
+    assert '<img src="fig.png"' in markdown_to_html("![x](fig.png)")  # no resolve: as given
 
 
 def test_bad_inputs_raise_clear_errors(tmp_path):
@@ -247,3 +300,37 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
         report.add_parameters([("seed", 1)])  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="title"):
         Report("  ")
+
+
+def test_figure_png_and_its_errors():
+    fig = _figure()
+    data = figures.figure_png(fig.axes[0], dpi=40, close=False)
+    with Image.open(io.BytesIO(data)) as image:
+        assert image.format == "PNG" and image.size == (120, 80)  # 3 x 2 in at 40 dpi
+    assert plt.fignum_exists(fig.number)
+    figures.figure_png(fig, dpi=40)
+    assert not plt.fignum_exists(fig.number)
+    with pytest.raises(ValueError, match="matplotlib Figure or Axes, got str"):
+        figures.figure_png("figure.png")
+
+
+def test_use_noninteractive_backend_switches_only_from_a_gui_backend(monkeypatch):
+    switched = []
+    monkeypatch.setattr(matplotlib, "use", switched.append)
+    for backend, expected in (("QtAgg", ["Agg"]), ("TkAgg", ["Agg"]), ("agg", []), ("pdf", [])):
+        switched.clear()
+        monkeypatch.setattr(matplotlib, "get_backend", lambda b=backend: b)
+        figures.use_noninteractive_backend()
+        assert switched == expected, backend
+    inline = "module://matplotlib_inline.backend_inline"  # Jupyter's: left alone
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: inline)
+    switched.clear()
+    assert figures.use_noninteractive_backend() == inline and switched == []
+
+
+def test_source_commit_names_this_checkout():
+    state = source_commit()
+    if state is None:
+        pytest.skip("lqgfourier is not running from a git checkout")
+    assert re.fullmatch(r"[0-9a-f]{7,40}", state["commit"])
+    assert all(path.startswith("src/") for path in state["local_changes"])

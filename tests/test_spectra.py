@@ -181,7 +181,7 @@ def test_fit_recovers_known_ar1_parameters_and_sign() -> None:
 
 
 def test_frozen_flow_peak_sits_at_the_design_wind_frequency() -> None:
-    # Exact FFT shifts of a periodic screen: DESIGN.md's phi(x - vx t, y - vy t).
+    # Exact FFT shifts of a periodic screen: the conventions page's phi(x - vx t, y - vy t).
     rng = np.random.default_rng(6)
     n, diameter, vx, vy = 16, 4.0, 30.0, -50.0
     fx = np.fft.fftfreq(n, d=diameter / n)

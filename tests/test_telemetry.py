@@ -125,7 +125,7 @@ def test_bad_inputs() -> None:
 
 
 def test_shipped_open_loop_is_centroid_plus_previous_command(keck_dir: Path) -> None:
-    # DESIGN.md and the data's README: OpenLoop = Centroid[1:] + Commands[:-1], to 1.5e-8
+    # The data's README: OpenLoop = Centroid[1:] + Commands[:-1], to 1.5e-8
     # arcsec (the float32 rounding of the stored sum).
     shipped = load_keck(keck_dir, signal="open_loop")
     residual = load_keck(keck_dir, signal="residual")
@@ -190,10 +190,10 @@ def test_keck_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_keck_not_found_message_names_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
-    import lqgfourier.telemetry as telemetry
 
     monkeypatch.delenv(KECK_DIR_ENV, raising=False)
-    monkeypatch.setattr(telemetry, "_default_keck_candidates", lambda: [Path("/nonexistent/k")])
+    missing = [Path("/nonexistent/k")]
+    monkeypatch.setattr(lf.telemetry.keck, "_default_keck_candidates", lambda: missing)
     with pytest.raises(FileNotFoundError, match=f"looked in /nonexistent/k.*set {KECK_DIR_ENV}"):
         keck_directory()
 

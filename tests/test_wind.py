@@ -2,7 +2,7 @@
 
 Expected velocities are the ones used to build the data (synthetic peaks, synthetic AR(1)
 modes, hcipy atmospheres of known profile); expected frequencies come from
-``lf.transforms.wind_frequency_hz`` (DESIGN.md's formula, implemented independently of
+``lf.transforms.wind_frequency_hz`` (the conventions page's formula, implemented independently of
 :mod:`lqgfourier.wind`); expected counts in the identification table are counted by hand.
 The hcipy targets (issue 3: velocity within 0.2 m/s, >= 95 % of the resolvable modes
 identified within 2 Hz) are the slow tests at the end.

@@ -5,12 +5,13 @@ Run from the repository root (a few seconds, no hcipy, deterministic)::
     MPLBACKEND=Agg python docs/_scripts/conventions_figure.py
 
 Left: a periodic random screen and the same screen ``s`` seconds later under a wind
-``(vx, vy)``, built from DESIGN.md's rule ``phi(x, y, t + s) = phi(x - vx s, y - vy s, t)``
-(an exact shift of the periodic screen), with the brightest feature marked in both: it
-moves towards +x/+y. Right: the two-sided Welch PSD of the coefficient ``c[k, l](t)`` of one
-mode, computed with :func:`lqgfourier.fourier.decompose` (numpy's ``fft2`` sign) from a
-sub-pixel frozen flow (exact Fourier shift), and of its conjugate partner ``(-k, -l)``:
-the peaks sit at :func:`lqgfourier.fourier.wind_frequency_hz`,
+``(vx, vy)``, built from the rule of docs/conventions.rst,
+``phi(x, y, t + s) = phi(x - vx s, y - vy s, t)`` (an exact shift of the periodic
+screen), with the brightest feature marked in both: it moves towards +x/+y. Right: the
+two-sided Welch PSD of the coefficient ``c[k, l](t)`` of one mode, computed with
+:func:`lqgfourier.transforms.decompose` (numpy's ``fft2`` sign) from a sub-pixel frozen
+flow (exact Fourier shift), and of its conjugate partner ``(-k, -l)``: the peaks sit at
+:func:`lqgfourier.transforms.wind_frequency_hz`,
 ``nu = -(k vx + l vy) / D``, and at ``-nu``.
 """
 

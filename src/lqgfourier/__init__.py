@@ -54,7 +54,7 @@ from .evaluation.contrast import (
     coronagraph_image,
 )
 from .evaluation.noise import add_wfs_noise
-from .evaluation.replay import ReplayResult, ReplaySummary, replay, score
+from .evaluation.open_loop import ReplayResult, ReplaySummary, replay, score
 from .experiments.learning_curve import TrainingCurve, eof_training_curve
 from .pfc.summary import PFCFitSummary
 from .plotting.training import plot_training_curve

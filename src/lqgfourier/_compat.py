@@ -36,7 +36,7 @@ MOVED: dict[str, tuple[str, ...]] = {
         "eof.ridge",
         "eof.cvxpy_form",
     ),
-    "replay": ("evaluation.replay",),
+    "replay": ("evaluation.open_loop",),
     "report": ("reporting.report",),
     "report_figures": ("plotting.time_domain", "plotting.movie"),
     "spectra": ("pfc.psd", "pfc.peaks", "pfc.peak_model", "pfc.peak_fitting", "pfc.noise_floor"),
@@ -44,7 +44,7 @@ MOVED: dict[str, tuple[str, ...]] = {
     "sweeps": (
         "experiments.sweep_config",
         "experiments.sweep",
-        "experiments.sweep_curves",
+        "experiments.curves",
         "plotting.sweeps",
     ),
     "wind": ("pfc.wind", "pfc.layer_terms", "pfc.identification"),

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from ..core.validation import check_int, check_positive
-from ..predictors.base import ModeLike, Predictor
+from ..predictors.base import BasePredictor, ModeLike, Predictor
+from ..transforms.grid import GridName
 
 __all__ = ["FilterPrecisionError"]
 
@@ -243,7 +244,7 @@ def _filter_from_ss(ss: Any, what: str) -> _Filter:
     return _filter_from_tf(control.ss2tf(ss), what)
 
 
-def _filter_of(p: Predictor, mode: ModeLike) -> _Filter:
+def _filter_of(p: Predictor, mode: ModeLike, grid: GridName = "screen") -> _Filter:
     import control
 
     if not isinstance(p, Predictor):
@@ -251,9 +252,15 @@ def _filter_of(p: Predictor, mode: ModeLike) -> _Filter:
             f"p must be a fitted predictor (lf.Integrator, lf.PFC, ...), got {type(p).__name__}"
         )
     name = type(p).__name__
-    if callable(getattr(p, "state_space", None)):
-        sys, what = p.state_space(mode), f"{name}.state_space"  # type: ignore[attr-defined]
+    if isinstance(p, BasePredictor):
+        # The template's most accurate form (PFC: an exact state space).
+        sys, what = p.filter_system(mode, grid=grid), f"{name}.filter_system"
     else:
+        if grid != "screen":
+            raise ValueError(
+                f"grid={grid!r} needs a lqgfourier.BasePredictor with a declared mode grid; "
+                f"{name} has the screen's modes only"
+            )
         sys, what = p.transfer_function(mode), f"{name}.transfer_function"
     if not isinstance(sys, control.TransferFunction | control.StateSpace):
         raise ValueError(

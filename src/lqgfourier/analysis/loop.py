@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.realform import real_form, real_transfer_function
 from ..predictors.base import ModeLike, Predictor
 from .filters import (
     _Bank,
@@ -54,17 +55,7 @@ def _poly_tf(num: np.ndarray, den: np.ndarray, dt: float, is_complex: bool) -> A
     num, den = _pad_to(num, size), _pad_to(den, size)
     if not is_complex:
         return control.tf(np.real(num), np.real(den), dt)
-    # Re H = Re(n conj(d)) / |d|^2 and Im H = Im(n conj(d)) / |d|^2, with the polynomial
-    # products taken coefficient-wise (conj(d) conjugates the coefficients).
-    cross = np.convolve(num, np.conj(den))
-    dd = np.convolve(den, np.conj(den)).real
-    a, b = cross.real, cross.imag
-    return control.tf([[a, -b], [b, a]], [[dd, dd], [dd, dd]], dt)
-
-
-def _real_blocks(m: np.ndarray) -> np.ndarray:
-    """``[[Re m, -Im m], [Im m, Re m]]``: a complex map acting on (real parts, imaginary parts)."""
-    return np.block([[m.real, -m.imag], [m.imag, m.real]])
+    return real_transfer_function(num, np.asarray(den, dtype=complex), dt)
 
 
 def _ss_tf(
@@ -77,10 +68,10 @@ def _ss_tf(
         sys = control.ss(a.real, b.real[:, None], c.real[None, :], [[float(np.real(d))]], dt)
     else:
         sys = control.ss(
-            _real_blocks(a),
-            _real_blocks(b[:, None]),
-            _real_blocks(c[None, :]),
-            _real_blocks(np.array([[d]])),
+            real_form(a),
+            real_form(b[:, None]),
+            real_form(c[None, :]),
+            real_form(np.array([[d]])),
             dt,
         )
     return control.ss2tf(sys)
@@ -161,7 +152,24 @@ class ClosedLoop:
     _filter: _Filter = field(repr=False)
 
     def response(self, which: str, freqs_hz: Any) -> np.ndarray:
-        """Complex response of ``"H"``, ``"K"``, ``"L"`` or ``"S"`` at ``freqs_hz`` (Hz)."""
+        """Complex response of one of the loop's transfer functions.
+
+        Parameters
+        ----------
+        which : {"H", "K", "L", "S"}
+            Predictor, controller, loop or sensitivity.
+        freqs_hz : array_like
+            Frequencies in Hz.
+
+        Returns
+        -------
+        ndarray, complex, shaped like ``freqs_hz``
+
+        Raises
+        ------
+        ValueError
+            For another ``which``.
+        """
         if which not in ("H", "K", "L", "S"):
             raise ValueError(f"which must be one of ['H', 'K', 'L', 'S'], got {which!r}")
         w = np.exp(-2j * np.pi * _check_freqs(freqs_hz) * self.dt)

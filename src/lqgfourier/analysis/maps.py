@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 from ..core.validation import check_int
-from ..predictors.base import ModeLike, Predictor
+from ..predictors.base import BasePredictor, ModeLike, Predictor
 from ..transforms.fourier import mode_index, wind_frequency_hz
+from ..transforms.grid import GridName, ModeGrid
 from .filters import _Bank, _check_freqs, _check_gain, _Filter, _filter_of, _lag_of
 from .margins import StabilityMargins, _margins_batch
 
@@ -26,14 +27,15 @@ _MODE_CHUNK = 256
 # --------------------------------------------------------------------------------------
 # Maps over all modes
 # --------------------------------------------------------------------------------------
-def _all_modes(p: Predictor) -> tuple[list[ModeLike], tuple[int, ...], float | None]:
+def _all_modes(
+    p: Predictor, grid: GridName
+) -> tuple[list[ModeLike], tuple[int, ...], float | None]:
     """Modes to query, in FFT layout order for Screens; the map shape; the grid side (m).
 
-    A predictor whose Fourier modes live on a finer padded grid (PFC's edge handling:
-    ``transform_.size`` modes per side over ``transform_.grid_diameter_m``) is queried at
-    the screen's modes ``(s k, s l)``, ``s = size / n``, which have the same temporal
-    frequencies ``-(k vx + l vy) / D``. If ``s`` is not an integer the map covers the
-    predictor's own grid.
+    For Screens the modes are those of ``grid``: the screen's own (default) or the
+    predictor's model grid (:attr:`~lqgfourier.BasePredictor.mode_grid_`; PFC's padded
+    grid), whose side in metres gives the wind frequencies of
+    :func:`wind_rejection_map`.
     """
     kind = getattr(p, "kind_", None)
     shape = getattr(p, "frame_shape_", None)
@@ -43,28 +45,22 @@ def _all_modes(p: Predictor) -> tuple[list[ModeLike], tuple[int, ...], float | N
         )
     if kind == "modes":
         return list(range(shape[0])), (shape[0],), None
-    n = shape[0]
-    diameter = getattr(p, "diameter_", None)
-    transform = getattr(p, "transform_", None)
-    size = getattr(transform, "size", n)
-    stride = 1
-    if size != n:
-        if size % n == 0:
-            stride = size // n
-        else:
-            n, diameter = size, getattr(transform, "grid_diameter_m", diameter)
-    index = mode_index(n)
-    modes: list[ModeLike] = [
-        (stride * int(index[c]), stride * int(index[r])) for r in range(n) for c in range(n)
-    ]
-    return modes, (n, n), diameter
+    mode_grid = getattr(p, "mode_grid_", None) if isinstance(p, BasePredictor) else None
+    if mode_grid is None:
+        mode_grid = ModeGrid.identity(shape[0], float(getattr(p, "diameter_", 0.0)))
+    modes: list[ModeLike] = list(mode_grid.modes(grid=grid))
+    if grid == "screen":
+        return modes, (mode_grid.n, mode_grid.n), mode_grid.diameter_m
+    return modes, (mode_grid.size, mode_grid.size), mode_grid.grid_diameter_m
 
 
-def _iter_filters(p: Predictor, modes: Sequence[ModeLike], progress: bool) -> Iterator[_Filter]:
+def _iter_filters(
+    p: Predictor, modes: Sequence[ModeLike], progress: bool, grid: GridName
+) -> Iterator[_Filter]:
     from tqdm.auto import tqdm
 
     for mode in tqdm(modes, desc="transfer functions", disable=not progress, leave=False):
-        yield _filter_of(p, mode)
+        yield _filter_of(p, mode, grid)
 
 
 def _unique_filters(filters: list[_Filter]) -> tuple[list[_Filter], np.ndarray]:
@@ -93,7 +89,7 @@ def _unique_filters(filters: list[_Filter]) -> tuple[list[_Filter], np.ndarray]:
 class MarginMap:
     """Stability margins of every mode (fields as in :class:`StabilityMargins`).
 
-    Arrays have shape ``(n, n)`` in numpy's FFT layout (``[l % n, k % n]``, DESIGN.md)
+    Arrays have shape ``(n, n)`` in numpy's FFT layout (``[l % n, k % n]``, docs/conventions.rst)
     for Screens and ``(n_modes,)`` for Modes.
 
     Attributes
@@ -135,7 +131,17 @@ class MarginMap:
         return int((~self.stable).sum())
 
     def at(self, mode: ModeLike) -> StabilityMargins:
-        """The margins of one mode."""
+        """The margins of one mode.
+
+        Parameters
+        ----------
+        mode : (k, l) or int
+            A Fourier mode of the map's grid, or a column index for Modes.
+
+        Returns
+        -------
+        StabilityMargins
+        """
         if self.kind == "modes":
             index: Any = check_int(mode, "mode", minimum=0)
         else:
@@ -158,6 +164,7 @@ def margin_map(
     n_grid: int = 2048,
     name: str | None = None,
     progress: bool = False,
+    grid: GridName = "screen",
 ) -> MarginMap:
     """Stability margins of a fitted predictor on every mode, vectorised.
 
@@ -173,6 +180,8 @@ def margin_map(
         Label (default: the class name).
     progress : bool, optional
         Show a progress bar over the modes' transfer functions.
+    grid : {"screen", "model"}, optional
+        Map the screen's modes (default) or those of the predictor's model grid.
 
     Returns
     -------
@@ -180,10 +189,8 @@ def margin_map(
 
     Notes
     -----
-    Every mode's filter comes from ``p.state_space`` when the predictor has it (PFC:
-    exact at every order), else from ``p.transfer_function``; for a predictor whose modes
-    live on a padded grid (PFC with edge handling) the screen's mode ``(k, l)`` is its mode
-    ``(s k, s l)`` with ``s`` the padding factor (same temporal frequency).
+    Every mode's filter comes from :meth:`~lqgfourier.BasePredictor.filter_system` (PFC:
+    an exact state space), or ``p.transfer_function`` for other predictors.
 
     Examples
     --------
@@ -198,8 +205,8 @@ def margin_map(
     dm_gain = _check_gain(dm_gain)
     n_grid = check_int(n_grid, "n_grid", minimum=16)
     lag = _lag_of(p)
-    modes, shape, _ = _all_modes(p)
-    unique, index = _unique_filters(list(_iter_filters(p, modes, progress)))
+    modes, shape, _ = _all_modes(p, grid)
+    unique, index = _unique_filters(list(_iter_filters(p, modes, progress, grid)))
     bank = _Bank.of(unique)
     parts: dict[str, list[np.ndarray]] = {}
     for start in range(0, len(bank), _MODE_CHUNK):
@@ -247,7 +254,12 @@ class RejectionMap:
 
 
 def rejection_map(
-    p: Predictor, freq_hz: Any, *, name: str | None = None, progress: bool = False
+    p: Predictor,
+    freq_hz: Any,
+    *,
+    name: str | None = None,
+    progress: bool = False,
+    grid: GridName = "screen",
 ) -> RejectionMap:
     """Rejection ``R`` of every mode at a chosen frequency (or one frequency per mode).
 
@@ -262,6 +274,8 @@ def rejection_map(
         Label (default: the class name).
     progress : bool, optional
         Show a progress bar over the modes' transfer functions.
+    grid : {"screen", "model"}, optional
+        Map the screen's modes (default) or those of the predictor's model grid.
 
     Returns
     -------
@@ -275,7 +289,7 @@ def rejection_map(
     >>> float(np.round(lf.rejection_map(p, 250.0).magnitude.max(), 12))  # |1 - exp(-i pi/2)|
     1.414213562373
     """
-    return _rejection_map(p, freq_hz, name, progress, None)
+    return _rejection_map(p, freq_hz, name, progress, None, grid)
 
 
 def _rejection_map(
@@ -284,9 +298,10 @@ def _rejection_map(
     name: str | None,
     progress: bool,
     wind: tuple[float, float] | None,
+    grid: GridName,
 ) -> RejectionMap:
     lag = _lag_of(p)
-    modes, shape, _ = _all_modes(p)
+    modes, shape, _ = _all_modes(p, grid)
     freqs = _check_freqs(freq_hz)
     if freqs.ndim == 0:
         freqs = np.full(shape, float(freqs))
@@ -294,7 +309,7 @@ def _rejection_map(
         raise ValueError(
             f"freq_hz must be a scalar or an array of the map's shape {shape}, got {freqs.shape}"
         )
-    bank = _Bank.of(list(_iter_filters(p, modes, progress)))
+    bank = _Bank.of(list(_iter_filters(p, modes, progress, grid)))
     w = np.exp(-2j * np.pi * freqs.ravel() * bank.dt)
     h = bank.evaluate(np.arange(len(bank)), w)
     r = (1.0 - w**lag * h).reshape(shape)
@@ -302,25 +317,33 @@ def _rejection_map(
 
 
 def wind_rejection_map(
-    p: Predictor, vx: float, vy: float, *, name: str | None = None, progress: bool = False
+    p: Predictor,
+    vx: float,
+    vy: float,
+    *,
+    name: str | None = None,
+    progress: bool = False,
+    grid: GridName = "screen",
 ) -> RejectionMap:
     """Rejection of a frozen-flow plane wave on every Fourier mode.
 
     A layer moving at ``(vx, vy)`` m/s puts mode ``(k, l)`` at
-    ``nu = -(k vx + l vy) / D`` Hz (:func:`lqgfourier.fourier.wind_frequency_hz`); this
+    ``nu = -(k vx + l vy) / D`` Hz (:func:`lqgfourier.transforms.wind_frequency_hz`); this
     is ``R`` of each mode at its own ``nu``, i.e. the residual of a travelling sinusoid of
     that mode relative to its amplitude.
 
     Parameters
     ----------
     p : Predictor
-        A predictor fitted on Screens (``D`` is its training ``diameter``).
+        A predictor fitted on Screens (``D`` is the side of ``grid``).
     vx, vy : float
-        Wind velocity in m/s (DESIGN.md's sign).
+        Wind velocity in m/s (the sign of docs/conventions.rst).
     name : str, optional
         Label (default: the class name).
     progress : bool, optional
         Show a progress bar over the modes' transfer functions.
+    grid : {"screen", "model"}, optional
+        Map the screen's modes (default) or those of the predictor's model grid.
 
     Returns
     -------
@@ -345,8 +368,8 @@ def wind_rejection_map(
     vy = float(vy)
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise ValueError(f"vx and vy must be finite velocities in m/s, got {vx}, {vy}")
-    _, shape, diameter = _all_modes(p)
+    _, shape, diameter = _all_modes(p, grid)
     index = mode_index(shape[0])
     k, l = np.meshgrid(index, index, indexing="xy")
     nu = wind_frequency_hz(k, l, vx, vy, diameter)  # type: ignore[arg-type]
-    return _rejection_map(p, nu, name, progress, (vx, vy))
+    return _rejection_map(p, nu, name, progress, (vx, vy), grid)

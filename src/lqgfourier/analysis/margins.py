@@ -170,7 +170,12 @@ def _golden(fun: Any, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
 
 
 def _margins_batch(bank: _Bank, lag: int, dm_gain: float, n_grid: int) -> dict[str, np.ndarray]:
-    """Margins of every filter of ``bank`` at once (module docstring for the method)."""
+    """Margins of every filter of ``bank`` at once.
+
+    Crossings are bracketed on a dense grid (uniform, plus points clustered at the angles
+    of the roots near the unit circle) and refined by bisection on the exact response;
+    the modulus margin by golden sections (the theory page, docs/theory.rst).
+    """
     n_modes = len(bank)
     dt, is_complex = bank.dt, bank.is_complex
     ss = bank.state_space()
@@ -312,6 +317,16 @@ def stability_margins(
     Returns
     -------
     StabilityMargins
+
+    Raises
+    ------
+    ValueError
+        For a ``dm_gain`` that is not positive or ``n_grid < 16``.
+
+    References
+    ----------
+    .. [Skogestad2005] S. Skogestad, I. Postlethwaite, *Multivariable Feedback Control*,
+       2nd ed., Wiley (2005), ch. 2.4 (gain, phase and modulus margins).
 
     Examples
     --------

@@ -123,7 +123,21 @@ def noise_transfer(p: Predictor, freqs_hz: Any, *, mode: ModeLike) -> np.ndarray
     """Complex noise transfer ``H(z)`` at ``z = exp(2 pi i f dt)`` on one mode.
 
     The measurement noise ``v`` reaches the residual as ``-z**-lag H v``, so ``|H|`` is
-    its gain. Parameters and shapes as in :func:`rejection`.
+    its gain.
+
+    Parameters
+    ----------
+    p : Predictor
+        A fitted predictor.
+    freqs_hz : array_like
+        Frequencies in Hz.
+    mode : (k, l) or int
+        Fourier mode for Screens, column index for Modes.
+
+    Returns
+    -------
+    ndarray, complex
+        ``H``, shaped like ``freqs_hz``.
 
     Examples
     --------

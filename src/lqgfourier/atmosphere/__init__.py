@@ -3,8 +3,8 @@ their cache.
 """
 
 from .cache import cache_dir
+from .frozen_flow import simulate
 from .profiles import MAUNAKEA, PRESETS, CacheWarning, Layer, profile
-from .simulate import simulate
 from .structure import von_karman_structure_function
 
 __all__ = [

@@ -24,7 +24,20 @@ _CACHE_VERSION = 1
 
 
 def cache_dir() -> Path:
-    """Folder of the screen cache: ``$LQGFOURIER_CACHE`` or ``~/.cache/lqgfourier``."""
+    """Folder of the screen cache, ``atmosphere/`` under ``$LQGFOURIER_CACHE``.
+
+    Without the variable the root is ``~/.cache/lqgfourier``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> lf.atmosphere.cache_dir().name
+    'atmosphere'
+    """
     root = os.environ.get("LQGFOURIER_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "lqgfourier"
     return base / "atmosphere"

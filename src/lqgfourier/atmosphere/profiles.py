@@ -23,13 +23,25 @@ class Layer:
     Parameters
     ----------
     vx, vy : float
-        Wind velocity in m/s, DESIGN.md's sign: the turbulence moves towards +x/+y,
-        ``phi(x, y, t + s) = phi(x - vx s, y - vy s, t)``.
+        Wind velocity in m/s; the turbulence moves towards +x/+y,
+        ``phi(x, y, t + s) = phi(x - vx s, y - vy s, t)`` (see the conventions page,
+        docs/conventions.rst).
     cn2_weight : float, optional
         Relative Cn2 weight; the weights of an atmosphere are scaled so that all layers
         together give the requested ``r0``.
     height_m : float, optional
         Altitude in metres (recorded; without scintillation it does not change the screens).
+
+    Raises
+    ------
+    ValueError
+        If a velocity or the height is not finite, or ``cn2_weight <= 0``.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> lf.atmosphere.Layer(3.0, 4.0).speed
+    5.0
     """
 
     vx: float
@@ -61,7 +73,8 @@ class _Profile:
 MAUNAKEA = _Profile(
     speeds=(6.7, 13.9, 20.8, 29.0, 29.0, 29.0, 29.0),
     heights_m=(0.0, 2100.0, 4100.0, 6500.0, 9000.0, 12000.0, 14800.0),
-    # The study's table (x 1e-12) sums to r0 = 8 cm; used as relative weights (DESIGN.md).
+    # The study's table (x 1e-12) gives another r0 than the one it simulates, so the values
+    # are relative weights (the theory page, docs/theory.rst, has the arithmetic).
     cn2_weights=(0.369, 0.219, 0.127, 0.101, 0.046, 0.111, 0.027),
 )
 
@@ -90,6 +103,11 @@ def profile(name: str, *, seed: SeedLike = None) -> tuple[Layer, ...]:
     Returns
     -------
     tuple of Layer
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``name``.
 
     Examples
     --------

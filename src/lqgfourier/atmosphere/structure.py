@@ -38,6 +38,16 @@ def von_karman_structure_function(
     wavelength_nm : float, optional
         Wavelength of ``r0``, nm.
 
+    Returns
+    -------
+    float
+        ``D(r_m)`` in nm^2.
+
+    Raises
+    ------
+    ValueError
+        If ``r_m < 0`` or ``r0``, ``L0`` is not positive.
+
     Examples
     --------
     >>> import lqgfourier as lf

@@ -5,8 +5,8 @@
 turns user errors into one line on stderr and exit code 2.
 """
 
+from .app import SUBCOMMANDS, build_parser, main
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, Subcommand, UsageError
-from .main import SUBCOMMANDS, build_parser, main
 
 __all__ = [
     "EXIT_INTERRUPTED",

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.data import Screens
-from ..evaluation.replay import replay
+from ..evaluation.open_loop import replay
 from ..predictors.registry import REGISTRY
 from .common import Subcommand, UsageError, _info, _positive_float, _positive_int
 

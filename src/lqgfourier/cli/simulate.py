@@ -112,8 +112,9 @@ COMMAND = Subcommand(
     name="simulate",
     help="simulate frozen-flow phase screens (nm of OPD) and save them",
     description=(
-        "Simulate an atmosphere with hcipy (DESIGN.md's wind sign, nm of optical path) "
-        "and save it as NAME.npy plus a NAME.json sidecar, the input of 'replay'. "
+        "Simulate an atmosphere with hcipy (the wind sign of docs/conventions.rst, nm of "
+        "optical path) and save it as NAME.npy plus a NAME.json sidecar, the input of "
+        "'replay'. "
         "Presets: single-7 (vx, vy = 2.13, 6.67 m/s), single-14 (2, 13.5 m/s), "
         "maunakea (7 layers, Neyman 2004, seeded directions). Results are cached."
     ),

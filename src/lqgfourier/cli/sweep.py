@@ -11,7 +11,9 @@ __all__ = ["COMMAND"]
 
 
 def _configure_sweep(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="sweep config (TOML), see lqgfourier.sweeps")
+    parser.add_argument(
+        "config", type=Path, help="sweep config (TOML), see lqgfourier.experiments.sweep_config"
+    )
     parser.add_argument(
         "--out",
         "-o",
@@ -52,7 +54,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     """``lqgfourier sweep``: the CSV, a Markdown table on stdout, one plot per x."""
     from ..experiments.sweep import read_sweep_csv, run_sweep
     from ..experiments.sweep_config import load_sweep_config
-    from ..plotting.sweeps import plot_sweep
+    from ..plotting.sweeps import save_sweep_plot
 
     config = load_sweep_config(args.config)
     if args.workers is not None and (args.scheduler or args.dask_local):
@@ -91,22 +93,17 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError(str(error)) from None
     metric = config.output.get("metric", "wfe_mean_nm")
     print(result.table(metric=metric))
-    from matplotlib.figure import Figure
-
     for x in config.plot_x:
-        figure = Figure(figsize=(6.4, 4.0), layout="constrained")
-        ax = figure.add_subplot()
-        plot_sweep(
+        png = out / f"sweep_{x}.png"
+        save_sweep_plot(
             result,
             x,
+            png,
             metric=metric,
-            ax=ax,
             logx=config.output.get("logx", False),
             logy=config.output.get("logy", False),
+            title=f"{Path(args.config).stem}: {metric} versus {x}",
         )
-        ax.set_title(f"{Path(args.config).stem}: {metric} versus {x}")
-        png = out / f"sweep_{x}.png"
-        figure.savefig(png, dpi=120)
         _info(args, f"wrote {png}")
     _info(
         args,
@@ -124,9 +121,9 @@ COMMAND = Subcommand(
     description=(
         "Run every combination of the [sweep] lists of CONFIG (wind, profile, r0, lag, "
         "training length, noise, predictor hyperparameters; format in the docs of "
-        "lqgfourier.sweeps), each run a task on a local process pool or on Dask. Rows "
-        "are appended to OUT/sweep.csv as runs finish; a rerun skips the runs already "
-        "there, so an interrupted sweep resumes. Failed runs are recorded with their "
+        "lqgfourier.experiments.sweep_config), each run a task on a local process pool or "
+        "on Dask. Rows are appended to OUT/sweep.csv as runs finish; a rerun skips the runs "
+        "already there, so an interrupted sweep resumes. Failed runs are recorded with their "
         "error. Plots of the residual versus each swept key go to OUT/sweep_KEY.png."
     ),
     examples=(

@@ -4,7 +4,7 @@ the package).
 
 from .data import DataSet, Modes, Screens, circular_mask, require_frames
 from .metrics import modal_rms, residual_rms, strehl
-from .realform import complex_form, real_form, real_vector
+from .realform import complex_form, real_form, real_transfer_function, real_vector
 from .validation import (
     SeedLike,
     as_generator,
@@ -28,6 +28,7 @@ __all__ = [
     "complex_form",
     "modal_rms",
     "real_form",
+    "real_transfer_function",
     "real_vector",
     "require_frames",
     "residual_rms",

@@ -31,6 +31,11 @@ def circular_mask(n: int, diameter_m: float, *, grid_diameter_m: float) -> np.nd
     mask : ndarray of bool, shape (n, n)
         ``mask[y, x]`` is True inside the circle.
 
+    Raises
+    ------
+    ValueError
+        If ``n < 1`` or a diameter is not positive.
+
     Examples
     --------
     >>> import lqgfourier as lf
@@ -55,6 +60,21 @@ def require_frames(data: Screens | Modes, n_needed: int, *, what: str) -> None:
         Minimum number of frames.
     what : str
         What needs them, quoted in the message (e.g. ``"PFC with nperseg=1024"``).
+
+    Raises
+    ------
+    ValueError
+        If ``data.n_frames < n_needed``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> data = lf.Modes(np.zeros((10, 1)), dt=1e-3)
+    >>> lf.require_frames(data, 20, what="this fit")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: this fit needs at least 20 frames, got 10; ...
     """
     if data.n_frames < n_needed:
         raise ValueError(
@@ -226,11 +246,38 @@ class Screens:
 
         The reference study evaluates the residual over the inner 7 m of the 8 m pupil:
         ``screens.inner_mask(7.0)``.
+
+        Parameters
+        ----------
+        diameter_m : float
+            Diameter of the circle in metres.
+
+        Returns
+        -------
+        mask : ndarray of bool, shape (n, n)
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import lqgfourier as lf
+        >>> s = lf.Screens(np.zeros((1, 4, 4)), dt=1e-3, diameter=4.0)
+        >>> int(s.inner_mask(2.0).sum())  # the 4 centre pixels
+        4
         """
         return self.pupil & circular_mask(self.n, diameter_m, grid_diameter_m=self.diameter)
 
     def with_array(self, phase: Any) -> Screens:
-        """A copy with other frames ``phase`` on the same grid, ``dt`` and pupil."""
+        """A copy with other frames on the same grid, ``dt`` and pupil.
+
+        Parameters
+        ----------
+        phase : array_like, shape (n_frames, n, n)
+            The new frames in nm.
+
+        Returns
+        -------
+        Screens
+        """
         return dataclasses.replace(self, phase=phase)
 
     def __getitem__(self, key: slice) -> Screens:
@@ -243,6 +290,16 @@ class Screens:
         ----------
         n_train : int or float
             Number of training frames, or a fraction in (0, 1) of the frames.
+
+        Returns
+        -------
+        train, test : Screens
+            Frames ``[:n_train]`` and ``[n_train:]``.
+
+        Raises
+        ------
+        ValueError
+            If the split leaves no frame on one side.
         """
         index = _split_index(self.n_frames, n_train)
         return self[:index], self[index:]  # type: ignore[return-value]
@@ -335,14 +392,40 @@ class Modes:
         return self.n_frames * self.dt
 
     def with_array(self, values: Any) -> Modes:
-        """A copy with other frames ``values``, the same ``dt``, names and unit."""
+        """A copy with other frames, the same ``dt``, names and unit.
+
+        Parameters
+        ----------
+        values : array_like, shape (n_frames, n_modes)
+            The new frames.
+
+        Returns
+        -------
+        Modes
+        """
         return dataclasses.replace(self, values=values)
 
     def __getitem__(self, key: slice) -> Modes:
         return _sliced(self, key)
 
     def split(self, n_train: int | float) -> tuple[Self, Self]:
-        """Split into consecutive training and test sets (see :meth:`Screens.split`)."""
+        """Split into consecutive training and test sets.
+
+        Parameters
+        ----------
+        n_train : int or float
+            Number of training frames, or a fraction in (0, 1) of the frames.
+
+        Returns
+        -------
+        train, test : Modes
+            Frames ``[:n_train]`` and ``[n_train:]``.
+
+        Raises
+        ------
+        ValueError
+            If the split leaves no frame on one side.
+        """
         index = _split_index(self.n_frames, n_train)
         return self[:index], self[index:]  # type: ignore[return-value]
 

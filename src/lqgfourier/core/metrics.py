@@ -30,11 +30,15 @@ def strehl(wfe_nm: float | np.ndarray, wavelength_nm: float) -> float | np.ndarr
     float or ndarray
         Strehl ratio in [0, 1], shaped like ``wfe_nm``.
 
+    Raises
+    ------
+    ValueError
+        If ``wavelength_nm <= 0`` or a finite ``wfe_nm`` is negative.
+
     Notes
     -----
-    The reference study's Strehl column [Fowler2022]_ used ``exp(-2 pi sigma / lambda)``
-    (the square is missing): it lists 92.2 % for 6.45 nm at 500 nm where Marechal's
-    formula gives 99.345 %.
+    The reference study's Strehl column [Fowler2022]_ used ``exp(-2 pi sigma / lambda)``,
+    without the square; the theory page (docs/theory.rst) compares the two.
 
     References
     ----------
@@ -84,6 +88,21 @@ def residual_rms(
     -------
     rms : ndarray, shape (n_frames,)
         RMS in nm over the masked pixels, after removing the mean (and plane) over them.
+
+    Raises
+    ------
+    ValueError
+        If ``residual`` is not ``(n_frames, n, n)`` matching ``mask``, or ``mask`` is empty.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> residual = np.ones((2, 4, 4)) + np.arange(4)  # a constant plus a tilt along x
+    >>> lf.residual_rms(residual, np.ones((4, 4), bool)).round(6)  # the tilt is left
+    array([1.118034, 1.118034])
+    >>> lf.residual_rms(residual, np.ones((4, 4), bool), remove_tiptilt=True).round(6)
+    array([0., 0.])
     """
     residual = np.asarray(residual)
     mask = np.asarray(mask, dtype=bool)
@@ -103,7 +122,29 @@ def residual_rms(
 
 
 def modal_rms(residual: np.ndarray) -> np.ndarray:
-    """Per-frame RMS over modes, ``sqrt(mean_m |r[t, m]|**2)``, for ``(n_frames, n_modes)``."""
+    """Per-frame RMS over modes, ``sqrt(mean_m |r[t, m]|**2)``.
+
+    Parameters
+    ----------
+    residual : array_like, shape (n_frames, n_modes)
+        Modal residuals, real or complex, in the data's unit.
+
+    Returns
+    -------
+    rms : ndarray, shape (n_frames,)
+
+    Raises
+    ------
+    ValueError
+        If ``residual`` is not 2-D.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> lf.modal_rms(np.array([[3.0, 4j]]))
+    array([3.53553391])
+    """
     residual = np.asarray(residual)
     if residual.ndim != 2:
         raise ValueError(f"residual must be (n_frames, n_modes), got shape {residual.shape}")

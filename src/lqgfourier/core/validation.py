@@ -25,7 +25,32 @@ _FINITE_CHUNK = 10_000_000
 
 
 def check_int(value: object, name: str, *, minimum: int | None = None) -> int:
-    """Return ``value`` as an ``int``, or raise a ``ValueError`` naming ``name``."""
+    """Return ``value`` as an ``int``, or raise a ``ValueError`` naming ``name``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; booleans are refused.
+    name : str
+        Argument name quoted in the message.
+    minimum : int, optional
+        Smallest accepted value.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not an integer or is below ``minimum``.
+
+    Examples
+    --------
+    >>> from lqgfourier.core import check_int
+    >>> check_int(3, "lag", minimum=1)
+    3
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ValueError(f"{name} must be an integer, got {value!r}")
     value = int(value)
@@ -35,7 +60,32 @@ def check_int(value: object, name: str, *, minimum: int | None = None) -> int:
 
 
 def check_positive(value: object, name: str, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a finite positive ``float``, or raise a ``ValueError``."""
+    """Return ``value`` as a finite positive ``float``, or raise a ``ValueError``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; booleans are refused.
+    name : str
+        Argument name quoted in the message.
+    allow_zero : bool, optional
+        Accept 0 as well.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not a finite real number ``> 0`` (``>= 0`` with ``allow_zero``).
+
+    Examples
+    --------
+    >>> from lqgfourier.core import check_positive
+    >>> check_positive(5e-4, "dt")
+    0.0005
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     value = float(value)
@@ -52,6 +102,27 @@ def check_finite_array(array: np.ndarray, name: str) -> None:
 
     Works chunk by chunk along the first axis so a memory-mapped array is never
     loaded whole.
+
+    Parameters
+    ----------
+    array : ndarray
+        The array to check, frames along the first axis.
+    name : str
+        Argument name quoted in the message.
+
+    Raises
+    ------
+    ValueError
+        If an element is not finite; the message gives the first such frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.core import check_finite_array
+    >>> check_finite_array(np.array([[0.0], [np.nan]]), "phase")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: phase contains NaN or infinite values (first at frame 1); ...
     """
     if array.size == 0:
         return
@@ -72,7 +143,31 @@ def check_finite_array(array: np.ndarray, name: str) -> None:
 def check_mask(mask: object, name: str, shape: tuple[int, ...], *, hint: str = "") -> np.ndarray:
     """Return ``mask`` as a boolean array of ``shape`` with a pixel set, or raise.
 
-    Accepts booleans or 0/1 values; ``hint`` ends the shape error (e.g. how to build one).
+    Parameters
+    ----------
+    mask : array_like of bool or 0/1
+        The mask to check.
+    name : str
+        Argument name quoted in the message.
+    shape : tuple of int
+        Required shape.
+    hint : str, optional
+        Appended to the shape error (e.g. how to build a mask).
+
+    Returns
+    -------
+    ndarray of bool, shape ``shape``
+
+    Raises
+    ------
+    ValueError
+        For the wrong shape, values other than 0 and 1, or no pixel set.
+
+    Examples
+    --------
+    >>> from lqgfourier.core import check_mask
+    >>> check_mask([[0, 1], [1, 1]], "pupil", (2, 2)).tolist()
+    [[False, True], [True, True]]
     """
     out = np.asarray(mask)
     if out.shape != shape:
@@ -90,7 +185,28 @@ def check_mask(mask: object, name: str, shape: tuple[int, ...], *, hint: str = "
 
 
 def as_generator(seed: SeedLike) -> np.random.Generator:
-    """Turn ``seed`` (int, Generator or None) into a :class:`numpy.random.Generator`."""
+    """Turn ``seed`` into a :class:`numpy.random.Generator`.
+
+    Parameters
+    ----------
+    seed : int, numpy.random.Generator or None
+        A Generator is returned as it is; an int or None seeds a new one.
+
+    Returns
+    -------
+    numpy.random.Generator
+
+    Raises
+    ------
+    ValueError
+        If ``seed`` is of another type.
+
+    Examples
+    --------
+    >>> from lqgfourier.core import as_generator
+    >>> float(as_generator(0).random()) == float(as_generator(0).random())
+    True
+    """
     if isinstance(seed, np.random.Generator):
         return seed
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core.validation import check_int, check_positive
 
-__all__ = ["CvxpyRidge"]
+__all__ = ["CvxpyRidge", "solve_local_cvxpy"]
 
 
 # -- cvxpy ---------------------------------------------------------------------------------
@@ -24,7 +24,7 @@ class CvxpyRidge:
     the least-squares objective ``||P - F D||_F^2`` up to a constant, written with the
     Gram matrix ``G = D D^T = R^T R`` (``R`` from its eigendecomposition) and
     ``B = P D^T`` so that the problem size is ``K^2``, independent of the number of
-    samples (the naive ``sum_squares(D.T @ F.T - P.T)`` ran out of 24 GB at 300 x 5000).
+    samples (the naive ``sum_squares(D.T @ F.T - P.T)`` grows with them).
     With ``lambda_1 = 0`` and no gain bound the minimiser is the closed form of
     :func:`solve_ridge`.
 
@@ -39,9 +39,9 @@ class CvxpyRidge:
 
     Where it fits: small modal problems (tip/tilt with ``n_history ~ 30``: 60 features),
     each local filter (75 features), up to a few hundred features and targets. Where it
-    does not: the full-size global screen problem (6912 features, 2304 targets: 16
-    million variables), where the closed form takes seconds; see ``benchmarks/bench_eof.py``.
-    Real data only.
+    does not: the full-size global screen problem (6912 features and 2304 targets: 16
+    million variables), which the closed form solves (``benchmarks/bench_eof.py`` times
+    both). Real data only.
 
     Parameters
     ----------
@@ -58,10 +58,15 @@ class CvxpyRidge:
     data_parameters : bool, optional
         Make ``R`` and ``B`` parameters (see above).
     solver : str, optional
-        cvxpy solver name (default ``"CLARABEL"``, an interior-point method accurate to
-        ~1e-8 on these problems).
+        cvxpy solver name (default ``"CLARABEL"``, an interior-point method).
     solver_options : dict, optional
         Keyword arguments passed to :meth:`cvxpy.Problem.solve` (e.g. ``max_iter``).
+
+    Raises
+    ------
+    ValueError
+        If a size is not a positive integer, ``n_features`` is not a multiple of
+        ``n_history``, or ``max_gain <= 0``.
 
     Examples
     --------
@@ -148,7 +153,7 @@ class CvxpyRidge:
     def solve(
         self, gram: np.ndarray, cross: np.ndarray, *, alpha: float, l1: float = 0.0
     ) -> np.ndarray:
-        """Solve for one system; returns ``F``, shape ``(n_targets, n_features)``.
+        """Solve for one system.
 
         Parameters
         ----------
@@ -160,6 +165,11 @@ class CvxpyRidge:
             Absolute ridge weight (in the Gram's unit).
         l1 : float, optional
             Absolute L1 weight (in the Gram's unit per unit of coefficient).
+
+        Returns
+        -------
+        ndarray, shape (n_targets, n_features)
+            The filter ``F``.
 
         Raises
         ------
@@ -220,3 +230,42 @@ class CvxpyRidge:
                 f"ill-posed: increase alpha (alpha={alpha:g} absolute)"
             )
         return np.array(self.coef.value, dtype=np.float64)
+
+
+def solve_local_cvxpy(
+    problem: CvxpyRidge,
+    gram: np.ndarray,
+    cross: np.ndarray,
+    valid: np.ndarray,
+    alpha: np.ndarray,
+    l1: np.ndarray,
+) -> np.ndarray:
+    """Solve every pixel's local system with one compiled problem (re-solved per pixel).
+
+    Parameters
+    ----------
+    problem : CvxpyRidge
+        Built with ``n_targets=1`` and ``data_parameters=True``.
+    gram : ndarray, shape (p, K, K)
+        Per-pixel Gram matrices.
+    cross : ndarray, shape (p, K)
+        Per-pixel cross products.
+    valid : ndarray of bool, shape (p, K)
+        Which features of each pixel exist (the others are left at 0).
+    alpha, l1 : ndarray, shape (p,)
+        Absolute ridge and l1 weights per pixel.
+
+    Returns
+    -------
+    ndarray, shape (p, K)
+    """
+    p, k = cross.shape
+    coef = np.zeros((p, k))
+    for q in range(p):  # fit time only
+        g = gram[q].copy()
+        missing = ~valid[q]
+        # A missing neighbour is a decoupled unit diagonal with no data: weight 0.
+        g[missing, missing] = np.trace(g) / max(1, int(valid[q].sum()))
+        coef[q] = problem.solve(g, cross[q][None, :], alpha=float(alpha[q]), l1=float(l1[q]))[0]
+    coef[~valid] = 0.0
+    return coef

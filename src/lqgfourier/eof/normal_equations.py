@@ -131,6 +131,11 @@ def history_normal_equations(
     -------
     NormalEquations
 
+    Raises
+    ------
+    ValueError
+        If there are fewer than ``lag + n_history`` frames, or as :func:`lagged_products`.
+
     Examples
     --------
     >>> import numpy as np
@@ -213,6 +218,23 @@ def local_normal_equations(
     Returns
     -------
     LocalNormalEquations
+
+    Raises
+    ------
+    ValueError
+        For ``neighbors`` or ``tiles`` that do not fit the features, or as
+        :func:`history_normal_equations`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import history_normal_equations, local_normal_equations
+    >>> x = np.random.default_rng(0).normal(size=(40, 3))
+    >>> everyone = np.array([[0, 1, 2]] * 3)  # every feature sees all three
+    >>> local = local_normal_equations(x, everyone, lag=1, n_history=2)
+    >>> full = history_normal_equations(x, lag=1, n_history=2)
+    >>> bool(np.allclose(local.gram[0], full.gram) and np.allclose(local.cross[1], full.cross[1]))
+    True
     """
     reader = _Frames(frames, mask, dtype)
     lag, n_history, n_samples = _check_geometry(reader.n_frames, lag, n_history)

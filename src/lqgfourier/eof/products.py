@@ -1,4 +1,9 @@
-"""Lagged products of frame histories, streamed in chunks over the training frames."""
+"""Lagged products of frame histories, streamed in chunks over the training frames.
+
+Every block of the EOF's normal equations is a lagged product ``sum_s x(s) x(s-d)^H`` of
+the frames with themselves, so one pass over the frames gives them all without building
+the history matrix (the theory page, docs/theory.rst).
+"""
 
 from __future__ import annotations
 
@@ -119,7 +124,8 @@ def lagged_products(
     dtype : {numpy.float64, numpy.float32}, optional
         Precision of each chunk's matrix product. The chunk results are always summed in
         float64 (complex128 for complex frames). float32 is faster but loses the small
-        differences between nearly collinear frames (see the module notes).
+        differences between nearly collinear frames (the theory page, docs/theory.rst,
+        explains why the default is float64).
     progress : bool, optional
         A tqdm progress bar over the frames.
 
@@ -127,6 +133,12 @@ def lagged_products(
     -------
     ndarray, shape (len(lags), n_features, n_features)
         ``S[i]`` for lag ``lags[i]`` in the frames' unit squared, float64 (complex128).
+
+    Raises
+    ------
+    ValueError
+        For frames that are not numeric, hold NaN or infinity, or do not match ``mask``;
+        a negative lag; ``chunk < 1``.
 
     Examples
     --------
@@ -154,7 +166,7 @@ def grouped_lagged_products(
     A local EOF needs ``S_d[u, v]`` only for pixels ``u, v`` near each other. Grouping
     the target pixels into square tiles and taking for each tile the features its
     neighbourhoods reach, the products shrink from ``p x p`` to a few ``(t + 2r)^2``
-    squares (for 48x48 pixels, 8x8 tiles and ``r = 2``: 7x fewer multiply-adds).
+    squares.
 
     Parameters
     ----------
@@ -168,6 +180,12 @@ def grouped_lagged_products(
     ndarray, shape (len(lags), len(groups), g_max, g_max)
         ``out[i, k, :n_k, :n_k] = S_{lags[i]}[groups[k]][:, groups[k]]`` (``n_k`` the
         size of group ``k``); zero padding beyond.
+
+    Raises
+    ------
+    ValueError
+        For an empty ``groups``, a group that is not a non-empty 1-D array of valid
+        feature indices, or as :func:`lagged_products`.
 
     Examples
     --------

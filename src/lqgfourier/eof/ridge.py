@@ -34,6 +34,18 @@ def regularisation(
     -------
     ndarray, shape gram.shape[:-2]
         The absolute regularisation of each system.
+
+    Raises
+    ------
+    ValueError
+        For ``alpha < 0`` or an unknown ``alpha_scale``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import regularisation
+    >>> float(regularisation(np.diag([2.0, 4.0]), 0.5, "relative"))  # 0.5 * mean(2, 4)
+    1.5
     """
     alpha = check_positive(alpha, "alpha", allow_zero=True)
     if alpha_scale == "absolute":
@@ -100,8 +112,8 @@ def solve_ridge(
     Raises
     ------
     ValueError
-        For a system that is not finite, or not positive definite after regularisation;
-        the message names ``alpha``.
+        For shapes that do not match, a system that is not finite, or one that is not
+        positive definite after regularisation; the message names ``alpha``.
 
     Examples
     --------
@@ -170,7 +182,15 @@ def solve_ridge_batched(
     Returns
     -------
     coef : ndarray, shape (p, K)
+        One filter row per system.
     alpha_abs : ndarray, shape (p,)
+        The absolute regularisation of each system.
+
+    Raises
+    ------
+    ValueError
+        For shapes that do not match, a system that is not finite, or one that is not
+        positive definite after regularisation (the message names the pixel).
 
     Examples
     --------

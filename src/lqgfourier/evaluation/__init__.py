@@ -17,7 +17,7 @@ from .contrast import (
     coronagraph_image,
 )
 from .noise import add_wfs_noise, noise_sigma, signal_rms
-from .replay import ReplayResult, ReplaySummary, replay, score
+from .open_loop import ReplayResult, ReplaySummary, replay, score
 
 __all__ = [
     "ContrastCurve",

@@ -1,36 +1,10 @@
-r"""Prediction bounds: the smallest error any causal linear predictor can reach.
+"""Prediction bounds: the smallest error any causal linear predictor can reach.
 
-For a stationary series with two-sided PSD ``S(f)`` (density per Hz, sampled every
-``dt``), the discrete-time spectrum is ``P(w) = S(f) / dt`` at ``w = 2 pi f dt`` (so that
-the variance is ``(1/2 pi) int P dw = int S df``). Kolmogorov and Szego's formula gives the
-one-step prediction error variance of the best causal linear predictor from the infinite
-past,
-
-.. math:: \sigma_1^2 = \exp\left(\frac{1}{2\pi}\int_{-\pi}^{\pi} \log P(w)\,dw\right)
-          = \exp(\mathrm{mean}(\log(S / dt)))
-
-over a uniform frequency grid. Writing ``P = sigma_1^2 |Psi(e^{iw})|^2`` with ``Psi`` the
-causal minimum-phase spectral factor (``psi_0 = 1``), obtained from the cepstrum (the
-causal part of the inverse FFT of ``log P``), the ``lag``-step error is
-
-.. math:: \sigma_{lag}^2 = \sigma_1^2 \sum_{j=0}^{lag-1} |\psi_j|^2 .
-
-Closed forms: white noise of variance ``s2`` gives ``s2`` for every lag; an AR(1) process
-``x[t] = a x[t-1] + w[t]`` with ``var w = s2`` gives ``s2 (1 - |a|^(2 lag)) / (1 - |a|^2)``.
-
-Per Fourier mode (:func:`mode_prediction_bound`) the bound is the floor of any predictor
-that predicts each (pupil-masked) Fourier coefficient from that coefficient's own past,
-such as PFC without edge handling [Poyneer2007]_. Predictors that combine modes (EOF; PFC's
-edge extension, which fills the pupil's outside from the inside) are not bound by it.
-
-References
-----------
-.. [Kolmogorov1941] A. N. Kolmogorov, "Stationary sequences in Hilbert space", Bull. Moscow
-   State Univ. Math. 2 (1941); G. Szego, Math. Z. 6, 167 (1920).
-.. [Oppenheim2010] A. V. Oppenheim, R. W. Schafer, *Discrete-Time Signal Processing*, 3rd
-   ed., Pearson (2010), ch. 13 (the complex cepstrum and minimum-phase sequences).
-.. [Poyneer2007] L. Poyneer, B. Macintosh, J.-P. Veran, "Fourier transform wavefront
-   control with adaptive prediction of the atmosphere", JOSA A 24, 2645 (2007).
+:func:`prediction_bound` evaluates Kolmogorov and Szego's formula, with the ``lag``-step
+extension through the minimum-phase spectral factor, for a sampled PSD;
+:func:`mode_prediction_bound` applies it to every mode of a test set, the floor of any
+predictor that uses only each mode's own past. The formulas are on the theory page,
+docs/theory.rst.
 """
 
 from __future__ import annotations
@@ -45,7 +19,7 @@ from scipy.signal import get_window, welch
 from ..core.data import DataSet, Screens
 from ..core.validation import check_int
 from ..transforms.fourier import decompose
-from .replay import ReplayResult
+from .open_loop import ReplayResult
 
 __all__ = [
     "ModeBound",
@@ -146,15 +120,30 @@ def prediction_bound(
     -------
     float or ndarray
         Error variance (the data's unit squared); an array over the other axes of
-        ``psd``. ``exp(mean(log(psd / dt))) * sum_{j<lag} |psi_j|^2`` (module docstring).
+        ``psd``: ``exp(mean(log(psd / dt))) * sum_{j<lag} |psi_j|^2``, with ``psi`` the
+        minimum-phase spectral factor from the cepstrum (the theory page,
+        docs/theory.rst).
+
+    Raises
+    ------
+    ValueError
+        If ``freqs_hz`` is not a full two-sided uniform grid matching ``psd``, ``psd`` is
+        negative or not finite, or ``lag`` is not in ``[1, n_freq)``.
 
     Notes
     -----
     A Welch estimate biases the bound: the mean of the log of an average of ``K``
     periodograms falls short of the log of the mean by about ``1/nu`` (``nu ~ 2K`` degrees
-    of freedom), so the bound of an estimated PSD is low by about that (1-2 % for
-    ``K ~ 30``; :func:`welch_log_bias` gives the factor, and :func:`mode_prediction_bound`
-    divides by it); the window's leakage smooths sharp peaks, which raises it.
+    of freedom), so the bound of an estimated PSD is low by about that
+    (:func:`welch_log_bias` gives the factor, and :func:`mode_prediction_bound` divides by
+    it); the window's leakage smooths sharp peaks, which raises it.
+
+    References
+    ----------
+    .. [Kolmogorov1941] A. N. Kolmogorov, "Stationary sequences in Hilbert space", Bull.
+       Moscow State Univ. Math. 2 (1941); G. Szego, Math. Z. 6, 167 (1920).
+    .. [Oppenheim2010] A. V. Oppenheim, R. W. Schafer, *Discrete-Time Signal Processing*,
+       3rd ed., Pearson (2010), ch. 13 (the complex cepstrum and minimum-phase sequences).
 
     Examples
     --------
@@ -200,7 +189,7 @@ class ModeBound:
     error : ndarray
         Minimum ``lag``-step error variance of each mode's coefficient (nm^2 for the
         pupil-masked Fourier coefficients of Screens, in the sum convention of
-        :func:`lqgfourier.fourier.decompose`); shape ``(n, n)`` in FFT layout for Screens,
+        :func:`lqgfourier.transforms.decompose`); shape ``(n, n)`` in FFT layout for Screens,
         ``(n_modes,)`` for Modes.
     variance : ndarray
         Each mode's mean square ``mean_t |c|^2``, same shape.
@@ -233,7 +222,8 @@ class ModeBound:
     @property
     def rms_nm(self) -> float:
         """The summed floor as an RMS: over the pupil pixels for Screens (by Parseval,
-        ``sqrt(sum error / (n**2 n_pixels))``, piston included), over modes for Modes."""
+        ``sqrt(sum error / (n**2 n_pixels))``, piston included), over modes for Modes.
+        """
         if self.kind == "screens":
             n2 = self.error.size
             return math.sqrt(float(np.sum(self.error)) / (n2 * (self.n_pixels or 1)))
@@ -263,6 +253,11 @@ def welch_log_bias(n_frames: int, nperseg: int, window: str = "hamming") -> floa
     -------
     float
         The factor, below 1.
+
+    Raises
+    ------
+    ValueError
+        If ``n_frames < nperseg`` or ``nperseg < 2``.
 
     References
     ----------
@@ -300,11 +295,15 @@ def mode_prediction_bound(
 ) -> ModeBound:
     """Per-mode Kolmogorov-Szego bound of a test set, from Welch PSDs of every mode.
 
+    It is the floor of any predictor that predicts each mode from that mode's own past,
+    such as PFC without edge handling [Poyneer2007]_; predictors that combine modes (EOF,
+    PFC's edge extension) are not bound by it.
+
     Parameters
     ----------
     test : Screens or Modes
         Test data; for Screens the modes are the Fourier coefficients of the screens
-        masked by the pupil (:func:`lqgfourier.fourier.decompose`).
+        masked by the pupil (:func:`lqgfourier.transforms.decompose`).
     lag : int
         Steps ahead (>= 1).
     nperseg : int, optional
@@ -321,14 +320,23 @@ def mode_prediction_bound(
         PSD with a non-negative kernel, which by Jensen's inequality can only raise the
         mean of its log: every estimate is biased high by leakage, so the smallest is the
         least biased. Turbulence spectra fall by many decades, where leakage floors the
-        plain estimate (measured on the 14 m/s single layer, 2000 frames, ``nperseg``
-        512: 33 nm without differencing, above the quasi-integrator's own 16 nm; 3.15 nm
-        with one difference); flat spectra are best left as they are (white noise: 1.001
-        of the variance plain, 1.017 after one difference, 1.24 after two).
+        plain estimate and differencing helps; flat spectra are best left as they are
+        (differencing white noise raises its estimated bound).
 
     Returns
     -------
     ModeBound
+
+    Raises
+    ------
+    ValueError
+        If ``test`` has fewer than ``nperseg`` frames (plus the differences),
+        ``differences`` is empty, or ``window`` is unknown.
+
+    References
+    ----------
+    .. [Poyneer2007] L. Poyneer, B. Macintosh, J.-P. Veran, "Fourier transform wavefront
+       control with adaptive prediction of the atmosphere", JOSA A 24, 2645 (2007).
 
     Examples
     --------
@@ -421,6 +429,24 @@ def bound_columns(
         over the result's scored frames; ``"per-mode floor (nm)"``: :attr:`ModeBound.rms_nm`;
         ``"gap to floor"``: their ratio. For Screens a predictor whose prediction is
         masked by the pupil, or that mixes modes, can go below the floor (ratio < 1).
+
+    Raises
+    ------
+    ValueError
+        If ``result`` has no residuals, or ``pupil`` is missing or of the wrong shape for
+        Screens.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> data = lf.Modes(np.random.default_rng(0).normal(size=(4096, 1)), dt=1e-3)
+    >>> train, test = data.split(2048)
+    >>> res = lf.replay(lf.Integrator(lag=1).fit(train), test, keep_residuals=True)
+    >>> bound = lf.mode_prediction_bound(test, 1, nperseg=256)
+    >>> gap = lf.bound_columns(res, bound)["gap to floor"]["integrator"]
+    >>> bool(1.3 < gap < 1.5)  # white noise: the integrator doubles the variance
+    True
     """
     if result.residuals is None:
         raise ValueError("result has no residuals; replay with keep_residuals=True")

@@ -1,22 +1,9 @@
-r"""Closed-loop replay: run a predictor frame by frame in an AO loop with a DM gain error.
+"""Closed-loop replay: run a predictor frame by frame in an AO loop with a DM gain error.
 
-The open-loop replay (:func:`lqgfourier.replay`) feeds each predictor the true wavefront.
-Here the predictor sits in the loop instead, as on a real system:
-
-1. the DM applies the command issued ``lag`` frames earlier through its gain ``g``
-   (``dm_gain``): ``dm[t] = g u[t - lag]``;
-2. the wavefront sensor measures the residual with noise: ``m[t] = phi[t] - dm[t] + v[t]``;
-3. the controller reconstructs the pseudo-open-loop signal with the *nominal* gain 1,
-   ``x[t] = m[t] + u[t - lag]`` (it does not know ``g``);
-4. the predictor's :meth:`step` turns ``x[t]`` into the command ``u[t]``.
-
-With ``g = 1`` and no noise ``x = phi`` (up to rounding), so the loop reproduces the
-open-loop replay to 1e-9 or better, for :class:`~lqgfourier.PFC` on Screens with
-``precision="double"``: its default single precision rounds the edge sources of
-:meth:`~lqgfourier.PFC.step` and :meth:`~lqgfourier.PFC.predict` differently (measured
-3e-5 relative on the residual RMS of a 16 x 16 test). With ``g != 1`` the loop's
-characteristic polynomial is ``D - (1 - g) z^-lag N`` for ``H = N / D``, and it diverges
-beyond the gain margins of :func:`lqgfourier.stability_margins`.
+The open-loop replay (:func:`lqgfourier.replay`) feeds each predictor the true wavefront;
+here the predictor sits in the loop, as on a real system, and sees the pseudo-open-loop
+reconstruction of noisy residual measurements. The loop is defined on the theory page,
+docs/theory.rst.
 """
 
 from __future__ import annotations
@@ -30,7 +17,7 @@ import numpy as np
 from ..core.data import DataSet, Screens
 from ..core.validation import SeedLike, as_generator, check_positive
 from ..predictors.base import Predictor
-from .replay import ReplayResult, score
+from .open_loop import ReplayResult, score
 
 __all__ = ["replay_closed_loop"]
 
@@ -51,6 +38,15 @@ def replay_closed_loop(
     progress: bool = True,
 ) -> ReplayResult:
     """Run a fitted predictor in closed loop over a test set and score the residual.
+
+    Per frame ``t``: the DM applies the command issued ``lag`` frames earlier through its
+    gain ``g``, ``dm[t] = g u[t - lag]``; the sensor measures ``m[t] = phi[t] - dm[t] +
+    v[t]``; the controller reconstructs ``x[t] = m[t] + u[t - lag]`` with the nominal gain
+    1; and ``u[t] = p.step(x[t])``. With ``g = 1`` and no noise, ``x = phi`` and the loop
+    reproduces the open-loop replay to rounding (for PFC on Screens, use
+    ``precision="double"``: single precision rounds :meth:`~lqgfourier.PFC.step` and
+    :meth:`~lqgfourier.PFC.predict` differently); beyond the gain margins of
+    :func:`lqgfourier.stability_margins` it diverges.
 
     Parameters
     ----------

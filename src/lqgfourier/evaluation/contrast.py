@@ -1,39 +1,12 @@
 """Raw contrast behind an ideal coronagraph, from residual wavefronts.
 
-The residual screens a predictor leaves (``truth - prediction``, nm of optical path on the
-pupil grid) set the speckle halo a coronagraph cannot remove. This module turns them into
-a long-exposure image behind an *ideal* coronagraph and its azimuthally averaged raw
-contrast versus separation in ``lambda / D``.
-
-Model (per frame, then averaged over frames):
-
-1. pupil field ``E = P exp(i theta)``, ``theta = 2 pi phase_nm / wavelength_nm``, with
-   ``P`` the binary pupil;
-2. the ideal coronagraph of [Cavarroc2006]_ removes the projection of ``E`` on the pupil,
-   ``E_c = E - <E> P`` with ``<E>`` the mean of ``E`` over the pupil pixels (hcipy's
-   ``PerfectCoronagraph`` of order 2; a test checks the two agree). A flat or
-   piston-only wavefront leaves nothing;
-3. focal-plane field by a zero-padded FFT: ``q`` samples per ``lambda / D``, with ``D``
-   the pupil's width in pixels, so speckles of a ripple of ``f`` cycles per pupil land
-   exactly on the pixel ``f q`` from the centre;
-4. intensity normalised by the peak of the *unaberrated* non-coronagraphic PSF,
-   ``|sum P|^2``: a flat wavefront without the coronagraph has peak 1.
-
-``E - 1`` is formed as ``(cos theta - 1) + i sin theta = -2 sin^2(theta/2) + i sin theta``
-before the projection, so small residuals do not lose digits to ``1 + tiny`` cancellation.
-In the small-phase regime a ripple ``a cos(2 pi f x / D)`` nm gives two speckles at
-``+-f lambda/D`` of contrast ``J1(2 pi a / lambda)^2 ~ (pi a / lambda)^2``, and the contrast
-of a random residual scales with its variance.
-
-Frames are processed in chunks with batched FFTs (memory independent of the number of
-frames) and, by default, subsampled to at most ``max_frames`` evenly spaced frames:
-consecutive 0.5 ms frames are nearly identical, so every m-th frame gives nearly the
-same long-exposure mean at a fraction of the cost (measured on 3000 frames of the 14 m/s
-atmosphere: every 10th frame moves the quasi-integrator's curve by < 0.3 % and a local
-EOF's, whose residual fluctuates more from frame to frame, by up to 10 %; pass
-``frame_step=1`` for every frame). About 0.3 s for 10 000 48x48 frames by default, 0.3 to
-0.5 ms per frame used. Frames with NaN inside the pupil (the predictors' warm-up) are
-skipped.
+The residual screens a predictor leaves (nm of optical path on the pupil grid) set the
+speckle halo a coronagraph cannot remove. :func:`coronagraph_image` turns them into a
+long-exposure image behind an ideal coronagraph [Cavarroc2006]_ (the projection of the
+pupil field on the pupil removed), :func:`azimuthal_average` into raw contrast versus
+separation in ``lambda / D``; the model is on the theory page, docs/theory.rst. Frames
+holding NaN inside the pupil (the predictors' warm-up) are skipped, and by default at most
+``max_frames`` evenly spaced frames are used.
 
 References
 ----------
@@ -158,7 +131,17 @@ class ContrastCurve:
     name: str = ""
 
     def at(self, separation_lod: float) -> float:
-        """Contrast of the annulus nearest ``separation_lod`` (in ``lambda / D``)."""
+        """Contrast of the annulus nearest a separation.
+
+        Parameters
+        ----------
+        separation_lod : float
+            Separation in ``lambda / D``.
+
+        Returns
+        -------
+        float
+        """
         i = int(np.argmin(np.abs(self.separation_lod - separation_lod)))
         return float(self.contrast[i])
 
@@ -216,12 +199,12 @@ def coronagraph_image(
     max_frames : int, optional
         Frame budget of the default ``frame_step`` (default 1000).
     direct : bool, optional
-        Also accumulate the image without the coronagraph (about 40 % more time).
+        Also accumulate the image without the coronagraph (costs extra time).
     pupil_diameter_px : float, optional
         The ``D`` of ``lambda / D`` in pixels. Default: the pupil's width, the larger of
         its extents along x and y (48 for the study's 8 m pupil on 48 pixels).
     chunk_frames : int, optional
-        Frames per batched FFT (default 32: about 10 MB of work arrays at 48x48).
+        Frames per batched FFT (default 32); bounds the work arrays.
     precision : {"single", "double"}, optional
         FFT precision (default single: the coronagraph subtraction is done before the
         FFT, so rounding is relative to the residual field, not to the PSF peak).
@@ -366,6 +349,22 @@ def azimuthal_average(
     Returns
     -------
     ContrastCurve
+
+    Raises
+    ------
+    ValueError
+        For a range that is not ``0 <= first <= last``, reaches beyond the image, or bins
+        that hold no pixel.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> from lqgfourier.evaluation import azimuthal_average, coronagraph_image
+    >>> pupil = lf.circular_mask(32, 8.0, grid_diameter_m=8.0)
+    >>> img = coronagraph_image(np.zeros((1, 32, 32)), pupil, wavelength_nm=500.0)
+    >>> azimuthal_average(img, separation_range_lod=(1.0, 3.0)).separation_lod.tolist()
+    [1.0, 1.5, 2.0, 2.5, 3.0]
     """
     bin_width_lod = check_positive(bin_width_lod, "bin_width_lod")
     try:
@@ -430,9 +429,9 @@ def contrast_curve(
 ) -> ContrastCurve:
     """Raw contrast versus separation behind an ideal coronagraph, from residuals.
 
-    :func:`coronagraph_image` followed by :func:`azimuthal_average`; see them for the
-    parameters. The contrast is the long-exposure coronagraphic intensity, averaged over
-    annuli of ``bin_width_lod``, divided by the peak of the unaberrated PSF.
+    :func:`coronagraph_image` followed by :func:`azimuthal_average`. The contrast is the
+    long-exposure coronagraphic intensity, averaged over annuli of ``bin_width_lod``,
+    divided by the peak of the unaberrated PSF.
 
     Parameters
     ----------
@@ -442,10 +441,21 @@ def contrast_curve(
         The pupil.
     wavelength_nm : float
         Imaging wavelength in nm.
+    separation_range_lod, bin_width_lod
+        The annuli, as in :func:`azimuthal_average`.
+    oversampling, frame_step, max_frames, direct, pupil_diameter_px, chunk_frames, precision
+        The image, as in :func:`coronagraph_image`.
+    name : str, optional
+        Label stored in the result.
 
     Returns
     -------
     ContrastCurve
+
+    Raises
+    ------
+    ValueError
+        As :func:`coronagraph_image` and :func:`azimuthal_average`.
 
     Examples
     --------
@@ -499,6 +509,21 @@ def contrast_curves(
     -------
     dict of str to ContrastCurve
         In the order of ``residuals``, each named after its key.
+
+    Raises
+    ------
+    ValueError
+        If ``residuals`` is not a non-empty mapping, or as :func:`contrast_curve`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> pupil = lf.circular_mask(48, 8.0, grid_diameter_m=8.0)
+    >>> flat = {"flat": np.zeros((2, 48, 48))}
+    >>> curves = lf.contrast_curves(flat, pupil, wavelength_nm=500.0)
+    >>> list(curves), float(curves["flat"].contrast.max())
+    (['flat'], 0.0)
     """
     if residuals is None or not isinstance(residuals, Mapping):
         raise ValueError(

@@ -51,7 +51,7 @@ def signal_rms(data: Screens | Modes) -> float:
     :class:`~lqgfourier.Screens`, every mode of :class:`~lqgfourier.Modes`).
 
     Why the change and not the signal itself: the piston-free RMS of a turbulent
-    screen (about a micron for r0 = 15 cm over 8 m) is dominated by the largest scales,
+    screen is dominated by the largest scales,
     which every predictor, even the quasi-integrator, follows easily; what a predictor
     has to find in each new measurement is how the wavefront moved since the last one,
     and that is what noise hides. So ``snr = 1`` means noise as large as one frame's
@@ -68,6 +68,11 @@ def signal_rms(data: Screens | Modes) -> float:
     -------
     float
         ``s`` in the data's unit (nm for screens).
+
+    Raises
+    ------
+    ValueError
+        If ``data`` is not Screens or Modes, or has fewer than two frames.
 
     Examples
     --------

@@ -10,12 +10,12 @@ from .battle import (
     battle_predictors,
     run_battle,
 )
+from .curves import SweepCurve, sweep_curves
 from .learning_curve import TrainingCurve, eof_training_curve
 from .run import run_one, simulate_truth
 from .spec import LAG_RANGE, LOOPS, METRICS, RunSpec, row_columns, run_key
 from .sweep import EXECUTORS, SweepResult, read_sweep_csv, run_sweep
 from .sweep_config import SweepConfig, load_sweep_config, sweep_config_from_dict
-from .sweep_curves import SweepCurve, sweep_curves
 from .telemetry_battle import (
     STUDY_TELEMETRY,
     TelemetryOutcome,

@@ -13,7 +13,7 @@ from .. import atmosphere
 from ..core.data import Screens
 from ..core.validation import check_int
 from ..evaluation.contrast import ContrastCurve, contrast_curves
-from ..evaluation.replay import ReplayResult, replay
+from ..evaluation.open_loop import ReplayResult, replay
 from ..predictors import EOF, PFC, Integrator, LeakyIntegrator
 from ..predictors.base import Predictor
 
@@ -43,7 +43,8 @@ STUDY_RESULTS: dict[str, dict[str, tuple[float, float]]] = {
 
 
 """The study's table "Estimation of Strehl improvements": WFE mean and std in nm over the
-inner 7 m at lag 2 (DESIGN.md). Its EOF is the global EOF."""
+inner 7 m at lag 2 (see the conventions page, docs/conventions.rst). Its EOF is the global
+EOF."""
 
 
 @dataclass(frozen=True)
@@ -80,11 +81,37 @@ class BattleSizes:
     note: str = ""
 
     def eof_frames(self, atmosphere_name: str) -> int:
-        """Global EOF training frames for one atmosphere."""
+        """Global EOF training frames for one atmosphere.
+
+        Parameters
+        ----------
+        atmosphere_name : str
+            Atmosphere preset; ``"single-7"`` takes :attr:`n_train_eof_slow`.
+
+        Returns
+        -------
+        int
+
+        Examples
+        --------
+        >>> from lqgfourier.experiments import PRESETS
+        >>> PRESETS["paper"].eof_frames("single-7"), PRESETS["paper"].eof_frames("maunakea")
+        (90000, 60000)
+        """
         return self.n_train_eof_slow if atmosphere_name == "single-7" else self.n_train_eof
 
     def total_frames(self, atmosphere_name: str) -> int:
-        """Frames to simulate: the longest training set plus the test set."""
+        """Frames to simulate: the longest training set plus the test set.
+
+        Parameters
+        ----------
+        atmosphere_name : str
+            Atmosphere preset.
+
+        Returns
+        -------
+        int
+        """
         longest = max(self.n_train_pfc, self.eof_frames(atmosphere_name), self.n_train_eof_local)
         return longest + self.n_test
 
@@ -123,10 +150,27 @@ def battle_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Predi
     """The battle's unfitted predictors, by report name.
 
     ``integrator`` is the study's quasi-integrator (the baseline), ``leaky`` a classic AO
-    integrator (gain 0.5, no leak: a leak of 0.01 already leaves 2 % of the micron-scale
-    low-order wavefront uncorrected) replayed as its equivalent predictor, ``pfc`` the
-    Fourier Kalman predictor with edge handling, ``eof`` the study's global EOF
-    (``n_history=3``, ``alpha=1``) and ``eof-local`` the local EOF (radius 2 pixels).
+    integrator (gain 0.5, no leak: any leak leaves a share of the large low-order
+    wavefront uncorrected) replayed as its equivalent predictor, ``pfc`` the Fourier
+    Kalman predictor with edge handling, ``eof`` the study's global EOF (``n_history=3``,
+    ``alpha=1``) and ``eof-local`` the local EOF (radius 2 pixels).
+
+    Parameters
+    ----------
+    lag : int, optional
+        Frames of lag of every predictor (the study: 2).
+    progress : bool, optional
+        Progress bars in the fits of PFC and the EOFs.
+
+    Returns
+    -------
+    dict of str to Predictor
+
+    Examples
+    --------
+    >>> from lqgfourier.experiments import battle_predictors
+    >>> list(battle_predictors(progress=False))
+    ['integrator', 'leaky', 'pfc', 'eof', 'eof-local']
     """
     return {
         "integrator": Integrator(lag=lag),
@@ -414,6 +458,11 @@ def run_battle(
     Returns
     -------
     BattleResult
+
+    Raises
+    ------
+    ValueError
+        For an unknown preset or atmosphere, or ``lag < 1``.
     """
     import sys
 

@@ -7,19 +7,16 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..core.data import DataSet, Screens
 from ..core.validation import check_int
-from ..evaluation.replay import replay
+from ..evaluation.open_loop import replay
 from ..predictors.base import BasePredictor
 from ..predictors.eof import EOF
 from ..predictors.integrator import Integrator
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["TrainingCurve", "eof_training_curve"]
 
@@ -65,7 +62,17 @@ class TrainingCurve:
         return {name: self.rms_nm[name] / self.baseline_nm[name] for name in self.rms_nm}
 
     def table(self, *, digits: int = 3) -> str:
-        """Markdown table: one row per training size, RMS and ratio per configuration."""
+        """Markdown table: one row per training size, RMS and ratio per configuration.
+
+        Parameters
+        ----------
+        digits : int, optional
+            Significant digits of the RMS values and ratios.
+
+        Returns
+        -------
+        str
+        """
         header = ["training frames"]
         for name in self.names:
             header += [f"{name} ({self.unit})", f"{name} / integrator", f"{name} fit (s)"]
@@ -122,6 +129,12 @@ def eof_training_curve(
     -------
     TrainingCurve
 
+    Raises
+    ------
+    ValueError
+        If ``n_train`` or ``predictors`` is empty, or asks for more frames than ``train``
+        has.
+
     Examples
     --------
     >>> import numpy as np
@@ -159,14 +172,14 @@ def eof_training_curve(
             predictor: BasePredictor = copy.deepcopy(template)
             start = time.perf_counter()
             try:
-                predictor.fit(train[:n])  # type: ignore[attr-defined]
+                predictor.fit(train[:n])
             except ValueError as error:
                 errors[f"{name}@{n}"] = str(error)
                 continue
             finally:
                 times[name][i] = time.perf_counter() - start
             result = replay(
-                {name: predictor, "integrator": integrator},  # type: ignore[dict-item]
+                {name: predictor, "integrator": integrator},
                 test,
                 eval_mask=eval_mask,
                 baseline="integrator",

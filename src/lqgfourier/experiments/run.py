@@ -11,7 +11,7 @@ from .. import atmosphere
 from ..atmosphere.profiles import Layer
 from ..core.data import DataSet, Screens
 from ..evaluation.noise import add_wfs_noise, noise_sigma
-from ..evaluation.replay import ReplayResult, replay
+from ..evaluation.open_loop import ReplayResult, replay
 from .spec import BASELINE, MATCHED, METRICS, RunSpec, _init_params, row_columns
 
 if TYPE_CHECKING:
@@ -25,7 +25,29 @@ __all__ = ["run_one", "simulate_truth"]
 
 
 def simulate_truth(spec: RunSpec, *, cache: bool = True, progress: bool = False) -> Screens:
-    """The ``n_train + n_test`` noiseless frames of ``spec`` (from the cache if there)."""
+    """The ``n_train + n_test`` noiseless frames of ``spec`` (from the cache if there).
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run.
+    cache : bool, optional
+        Use the on-disk screen cache of :func:`lqgfourier.atmosphere.frozen_flow`.
+    progress : bool, optional
+        Show the simulation's progress bar.
+
+    Returns
+    -------
+    Screens
+        In nm, with the spec's grid, pupil and ``dt``.
+
+    Examples
+    --------
+    >>> from lqgfourier.experiments import RunSpec, simulate_truth
+    >>> spec = RunSpec(n=16, n_train=30, n_test=10, seed=1)
+    >>> simulate_truth(spec, cache=False).phase.shape
+    (40, 16, 16)
+    """
     if (
         isinstance(spec.atmosphere, str)
         and spec.wind_speed is None
@@ -107,7 +129,7 @@ def run_one(spec: RunSpec, *, cache: bool = True) -> dict[str, Any]:
     spec : RunSpec
         The run.
     cache : bool, optional
-        Use the on-disk screen cache of :func:`lqgfourier.atmosphere.simulate`
+        Use the on-disk screen cache of :func:`lqgfourier.atmosphere.frozen_flow`
         (default True).
 
     Returns

@@ -10,14 +10,10 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from .. import atmosphere
 from ..atmosphere.profiles import Layer
-
-if TYPE_CHECKING:
-    pass
-
 from ..predictors.registry import REGISTRY
 
 __all__ = ["LAG_RANGE", "LOOPS", "METRICS", "RunSpec", "row_columns", "run_key"]
@@ -200,8 +196,8 @@ class RunSpec:
     Parameters
     ----------
     atmosphere : str or sequence of Layer (or of ``{vx, vy, cn2_weight, height_m}``)
-        A preset of :data:`lqgfourier.atmosphere.PRESETS` or custom layers (m/s,
-        DESIGN.md's wind sign).
+        A preset of :data:`lqgfourier.atmosphere.PRESETS` or custom layers (m/s, with the
+        wind sign of the conventions page, docs/conventions.rst).
     wind_speed : float, optional
         Override of the wind speed in m/s of a single-layer atmosphere, its direction
         kept (unless ``wind_direction_deg`` is given too).
@@ -219,7 +215,7 @@ class RunSpec:
         (default 0).
     snr : float, optional
         Noise level as a signal-to-noise ratio instead
-        (:func:`lqgfourier.noise.signal_rms`); then ``noise_nm`` must be 0.
+        (:func:`lqgfourier.evaluation.signal_rms`); then ``noise_nm`` must be 0.
     seed : int
         Seeds the atmosphere and (independently) the noise (default 0).
     predictors : mapping of str to mapping
@@ -323,8 +319,23 @@ class RunSpec:
     def layers(self, *, base: bool = False) -> tuple[Layer, ...]:
         """The atmosphere's layers, with the wind overrides applied (unless ``base``).
 
-        For ``"maunakea"`` the directions are those :func:`~lqgfourier.atmosphere.simulate`
+        For ``"maunakea"`` the directions are those :func:`~lqgfourier.atmosphere.frozen_flow`
         draws from ``seed``.
+
+        Parameters
+        ----------
+        base : bool, optional
+            The preset's or custom layers without the wind overrides.
+
+        Returns
+        -------
+        tuple of Layer
+
+        Examples
+        --------
+        >>> from lqgfourier.experiments import RunSpec
+        >>> RunSpec(atmosphere="single-14", wind_speed=5.0, wind_direction_deg=0.0).layers()
+        (Layer(vx=5.0, vy=0.0, cn2_weight=1.0, height_m=0.0),)
         """
         if isinstance(self.atmosphere, str):
             layers = atmosphere.profile(self.atmosphere, seed=self.seed)
@@ -366,7 +377,28 @@ class RunSpec:
         return run_key(self)
 
     def replace(self, **changes: Any) -> RunSpec:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            New values of fields of :class:`RunSpec`, by name.
+
+        Returns
+        -------
+        RunSpec
+
+        Raises
+        ------
+        ValueError
+            If a new value is invalid (as in :class:`RunSpec`).
+
+        Examples
+        --------
+        >>> from lqgfourier.experiments import RunSpec
+        >>> RunSpec().replace(lag=3).lag
+        3
+        """
         return dataclasses.replace(self, **changes)
 
     def flat(self) -> dict[str, Any]:
@@ -406,13 +438,47 @@ def run_key(spec: RunSpec) -> str:
 
     The same spec gives the same key in every process and session, so a sweep can skip
     the runs its CSV already holds.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run.
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits.
+
+    Examples
+    --------
+    >>> from lqgfourier.experiments import RunSpec, run_key
+    >>> run_key(RunSpec()) == run_key(RunSpec()) != run_key(RunSpec(lag=3))
+    True
     """
     text = json.dumps(spec.to_dict(), sort_keys=True, allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def row_columns(spec: RunSpec) -> list[str]:
-    """The columns of :func:`run_one`'s row for ``spec``, in order."""
+    """The columns of :func:`run_one`'s row for ``spec``, in order.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run.
+
+    Returns
+    -------
+    list of str
+        The spec's fields and hyperparameters, the run's metadata, then
+        ``NAME.METRIC`` for every predictor and metric of :data:`METRICS`.
+
+    Examples
+    --------
+    >>> from lqgfourier.experiments import RunSpec, row_columns
+    >>> row_columns(RunSpec())[-2:]
+    ['integrator.fit_s', 'integrator.replay_s']
+    """
     columns = list(spec.flat())
     columns += list(_META)
     for name in spec.predictors:

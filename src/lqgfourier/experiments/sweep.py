@@ -11,7 +11,7 @@ import tempfile
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -19,9 +19,6 @@ from ..io.atomic import atomic_write_text
 from .run import run_one, simulate_truth
 from .spec import RunSpec, row_columns
 from .sweep_config import SweepConfig, load_sweep_config
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["EXECUTORS", "SweepResult", "read_sweep_csv", "run_sweep"]
 
@@ -67,7 +64,17 @@ def read_sweep_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Rows of a sweep CSV, numbers parsed back (empty cells are None).
 
     A truncated last line (a crash while writing) and rows without a run key are left
-    out.
+    out; a missing or empty file has no rows.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV written by :func:`run_sweep`.
+
+    Returns
+    -------
+    list of dict
+        One dict per row, column name to value.
     """
     header, rows = _read_raw(Path(path))
     return [{c: _parse(c, row.get(c)) for c in header} for row in rows]
@@ -147,6 +154,8 @@ class SweepResult:
     n_lost : int
         Runs whose worker died (a crash of the process or the Dask worker, not an error
         of the run): no row is written and the next call runs them again.
+    plot_x : tuple of str
+        x axes of the sweep's plots (:attr:`SweepConfig.plot_x`).
     """
 
     csv_path: Path
@@ -160,7 +169,17 @@ class SweepResult:
     plot_x: tuple[str, ...] = field(default=())
 
     def column(self, name: str) -> np.ndarray:
-        """One column over :attr:`rows` as floats (NaN where empty or not a number)."""
+        """One column over :attr:`rows` as floats (NaN where empty or not a number).
+
+        Parameters
+        ----------
+        name : str
+            Column name, e.g. ``"noise_nm"`` or ``"pfc.wfe_mean_nm"``.
+
+        Returns
+        -------
+        ndarray, shape (len(rows),)
+        """
         out = []
         for row in self.rows:
             value = row.get(name)
@@ -168,7 +187,19 @@ class SweepResult:
         return np.asarray(out)
 
     def table(self, *, metric: str = "wfe_mean_nm", digits: int = 3) -> str:
-        """A Markdown table: the swept keys, ``status`` and ``metric`` per predictor."""
+        """A Markdown table: the swept keys, ``status`` and ``metric`` per predictor.
+
+        Parameters
+        ----------
+        metric : str, optional
+            One of :data:`METRICS`.
+        digits : int, optional
+            Significant digits of the numbers.
+
+        Returns
+        -------
+        str
+        """
         names = _predictor_names(self.rows)
         header = [*self.swept, *(f"{n} {metric}" for n in names), "status"]
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]

@@ -1,4 +1,27 @@
-"""Sweep configurations (TOML): a base run, predictors and the swept parameters."""
+"""Sweep configurations (TOML): a base run, predictors and the swept parameters.
+
+A sweep config has four tables::
+
+    [base]                      # RunSpec fields shared by every run (atmosphere required)
+    atmosphere = "single-14"
+    n_train = 3000
+
+    [predictors.eof_local]      # one table per predictor; "class" names a registry entry
+    class = "eof"
+    local_radius = 2
+
+    [sweep]                     # lists; every combination runs ("grid", the default) ...
+    noise_nm = [0, 2, 5]
+    "eof_local.alpha" = [0.1, 1.0]   # a hyperparameter: "NAME.OPTION"
+    # mode = "zip"              # ... or the i-th values of every list together
+
+    [output]                    # all optional
+    dir = "runs/noise"          # where the CLI writes sweep.csv and the plots
+    plot_x = ["noise_nm"]       # x axes of the plots (default: the swept keys but seed)
+    metric = "wfe_mean_nm"      # y of the plots: one of lqgfourier.experiments.METRICS
+    logx = false
+    logy = true
+"""
 
 from __future__ import annotations
 
@@ -9,12 +32,9 @@ import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from .spec import METRICS, RunSpec
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["SweepConfig", "load_sweep_config", "sweep_config_from_dict"]
 
@@ -69,7 +89,8 @@ class SweepConfig:
     @property
     def plot_x(self) -> tuple[str, ...]:
         """x axes of the plots: ``[output] plot_x``, or the keys swept over several values
-        except ``seed`` (whose runs are averaged)."""
+        except ``seed`` (whose runs are averaged).
+        """
         chosen = self.output.get("plot_x")
         if chosen is not None:
             return (chosen,) if isinstance(chosen, str) else tuple(chosen)
@@ -88,7 +109,8 @@ def load_sweep_config(path: str | os.PathLike[str]) -> SweepConfig:
     Parameters
     ----------
     path : path
-        The TOML file (format in the module docstring).
+        The TOML file (format in the module docstring of
+        :mod:`lqgfourier.experiments.sweep_config`).
 
     Returns
     -------
@@ -103,6 +125,16 @@ def load_sweep_config(path: str | os.PathLike[str]) -> SweepConfig:
         unknown table or key, a wrong type, a missing ``[base] atmosphere`` or
         ``[predictors]``, an unknown profile or predictor, a lag outside 1..5, lists of
         different lengths in ``zip`` mode.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from lqgfourier.experiments import load_sweep_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "lag.toml"
+    >>> _ = path.write_text('[base]\\natmosphere = "single-14"\\n[predictors.leaky]\\n'
+    ...                     'gain = 0.5\\n[sweep]\\nlag = [1, 2, 3]\\n')
+    >>> [spec.lag for spec in load_sweep_config(path).specs]
+    [1, 2, 3]
     """
     path = Path(path)
     if not path.is_file():
@@ -130,6 +162,11 @@ def sweep_config_from_dict(data: Mapping[str, Any], *, source: str = "<config>")
     Returns
     -------
     SweepConfig
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_sweep_config`, with ``source`` in place of the file name.
 
     Examples
     --------

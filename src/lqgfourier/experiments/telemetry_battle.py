@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..core.validation import check_int
-from ..evaluation.replay import ReplayResult, replay
+from ..evaluation.open_loop import ReplayResult, replay
 from ..predictors import EOF, PFC, Integrator, LeakyIntegrator
 from ..predictors.base import Predictor
 
@@ -24,8 +24,8 @@ STUDY_TELEMETRY: dict[str, tuple[float, float]] = {
 }
 
 
-"""The study's Keck II row (nm at 1633 nm, wavefront telemetry; DESIGN.md). Our shipped
-data are tip/tilt in arcsec, so only the ratios compare."""
+"""The study's Keck II row (nm at 1633 nm, from wavefront telemetry). Our shipped data are
+tip/tilt in arcsec, so only the ratios compare."""
 
 
 def telemetry_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Predictor]:
@@ -34,6 +34,23 @@ def telemetry_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Pr
     On tip/tilt the disturbance is a few vibration peaks on a slow drift: PFC fits them
     with its noise variance estimated from the PSD floor (telemetry is noisy), and the EOF
     uses a 30-frame history (a few vibration periods at 1 kHz).
+
+    Parameters
+    ----------
+    lag : int, optional
+        Frames of lag of every predictor (the study: 2).
+    progress : bool, optional
+        Progress bars in PFC's fit.
+
+    Returns
+    -------
+    dict of str to Predictor
+
+    Examples
+    --------
+    >>> from lqgfourier.experiments import telemetry_predictors
+    >>> list(telemetry_predictors(progress=False))
+    ['integrator', 'leaky', 'pfc', 'eof']
     """
     return {
         "integrator": Integrator(lag=lag),
@@ -109,6 +126,12 @@ def run_telemetry_battle(
     Returns
     -------
     TelemetryOutcome
+
+    Raises
+    ------
+    ValueError
+        If ``data`` is not :class:`~lqgfourier.Modes`, ``on_sky`` does not match it, or
+        ``lag < 1``.
     """
     import sys
 

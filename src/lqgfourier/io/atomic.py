@@ -114,6 +114,20 @@ def atomic_write_json(path: PathLike, obj: Any, *, indent: int | None = 2) -> Pa
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    ValueError
+        If ``obj`` is not JSON-serialisable (NaN included) or the folder does not exist.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from lqgfourier.io import atomic_write_json, read_json
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = atomic_write_json(pathlib.Path(tmp) / "a.json", {"lag": 2})
+    ...     read_json(p)
+    {'lag': 2}
     """
     try:
         text = json.dumps(obj, indent=indent, allow_nan=False, default=_json_default)
@@ -134,6 +148,16 @@ def _json_default(value: Any) -> Any:
 
 def read_json(path: PathLike) -> Any:
     """Read a JSON file, turning a missing or corrupt file into a clear error.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    object
+        The decoded JSON value.
 
     Raises
     ------

@@ -47,6 +47,15 @@ def _frames_path(path: PathLike) -> Path:
 def sidecar_path(path: PathLike) -> Path:
     """The JSON sidecar of a data set: ``NAME.npy`` -> ``NAME.json``.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The frames (``.npy``) or sidecar path, or the data set's path without suffix.
+
+    Returns
+    -------
+    pathlib.Path
+
     Examples
     --------
     >>> from lqgfourier.io import sidecar_path

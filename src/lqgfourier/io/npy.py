@@ -239,7 +239,28 @@ def load_npy(
 
 
 def file_sha256(path: PathLike) -> str:
-    """SHA-256 hex digest of a file, read in 16 MiB blocks."""
+    """SHA-256 hex digest of a file, read in 16 MiB blocks.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from lqgfourier.io import file_sha256
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = pathlib.Path(tmp) / "empty"
+    ...     _ = p.write_bytes(b"")
+    ...     file_sha256(p)[:16]  # the digest of no bytes
+    'e3b0c44298fc1c14'
+    """
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while block := handle.read(_HASH_CHUNK):

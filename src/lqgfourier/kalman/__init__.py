@@ -2,7 +2,7 @@
 bank, transfer functions.
 """
 
-from .filter_bank import FilterBank, FilterRun, bank_from_gains, filter_bank, run_model
+from .bank import FilterBank, FilterRun, bank_from_gains, filter_bank, run_model
 from .filterpy_reference import filterpy_predict
 from .gains import (
     BatchGains,

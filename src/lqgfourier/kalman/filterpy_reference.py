@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..core.realform import real_form, real_vector
 from .gains import model_gain
 from .models import StateSpaceModel
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["filterpy_predict"]
 
@@ -21,7 +16,8 @@ def filterpy_predict(
 ) -> np.ndarray:
     """Reference: the steady-state filter run by :class:`filterpy.kalman.KalmanFilter`.
 
-    The model goes to filterpy in real form (:func:`lqgfourier.statespace.real_form`),
+    The model goes to filterpy in real form (:func:`lqgfourier.core.real_form`; filterpy
+    uses ``.T``, not the conjugate transpose, so it is only correct for real matrices),
     with the covariance started at the steady-state posterior so that every update uses
     the steady-state gain (the Riccati recursion stays at its fixed point). Reduced
     models only (no DM input).
@@ -29,16 +25,29 @@ def filterpy_predict(
     Parameters
     ----------
     model : StateSpaceModel
-        A reduced model (:func:`lqgfourier.statespace.reduced_model`).
+        A reduced model (:func:`lqgfourier.kalman.reduced_model`).
     y : ndarray, shape (T,)
         Complex measurements.
-    method : {"scipy", "control"}
+    method : {"scipy", "control"}, optional
         DARE solver for the initial covariance.
 
     Returns
     -------
     ndarray, complex, shape (T,)
         ``out[t] = phi(t + lag | t)``.
+
+    Raises
+    ------
+    ValueError
+        For a study model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.kalman import filterpy_predict, layer_model, reduced_model
+    >>> m = reduced_model(layer_model([0.9], [1.0], dt=1e-3), lag=1)
+    >>> filterpy_predict(m, np.ones(2)).real.round(6).tolist()  # K = 1: 0.9 * y
+    [0.9, 0.9]
     """
     from filterpy.kalman import KalmanFilter
 

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 import scipy.linalg
 
 from ..core.realform import complex_form, real_form
 from .models import StateSpaceModel
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = [
     "BatchGains",
@@ -148,7 +145,31 @@ def steady_state_gain(
 def model_gain(
     model: StateSpaceModel, *, method: Literal["scipy", "control"] = "scipy"
 ) -> KalmanGain:
-    """:func:`steady_state_gain` of a :class:`StateSpaceModel`."""
+    """:func:`steady_state_gain` of a :class:`StateSpaceModel`.
+
+    Parameters
+    ----------
+    model : StateSpaceModel
+        The model (:func:`reduced_model` or :func:`study_model`).
+    method : {"scipy", "control"}, optional
+        DARE solver, as in :func:`steady_state_gain`.
+
+    Returns
+    -------
+    KalmanGain
+
+    Raises
+    ------
+    ValueError
+        As :func:`steady_state_gain`.
+
+    Examples
+    --------
+    >>> from lqgfourier.kalman import layer_model, model_gain, reduced_model
+    >>> m = reduced_model(layer_model([0.9], [1.0], dt=1e-3))
+    >>> complex(model_gain(m).gain[0, 0])  # no measurement noise: K = 1
+    (1+0j)
+    """
     return steady_state_gain(model.A, model.C, model.Q, model.R, method=method)
 
 
@@ -162,6 +183,7 @@ def prediction_error_var(model: StateSpaceModel, gain: KalmanGain) -> float:
     Parameters
     ----------
     model : StateSpaceModel
+        The model.
     gain : KalmanGain
         From :func:`steady_state_gain` on ``model``.
 
@@ -169,6 +191,14 @@ def prediction_error_var(model: StateSpaceModel, gain: KalmanGain) -> float:
     -------
     float
         In the unit of ``sigma2``.
+
+    Examples
+    --------
+    >>> from lqgfourier.kalman import layer_model, model_gain, prediction_error_var
+    >>> from lqgfourier.kalman import reduced_model
+    >>> m = reduced_model(layer_model([0.9], [1.0], dt=1e-3), lag=2)
+    >>> round(prediction_error_var(m, model_gain(m)), 12)  # sigma2 (1 + a^2), noise-free
+    1.81
     """
     err = float(np.real(model.H @ gain.posterior_cov @ model.H.conj().T)[0, 0])
     if model.formulation == "reduced":
@@ -273,6 +303,12 @@ def steady_state_gains(
     -------
     BatchGains
 
+    Raises
+    ------
+    ValueError
+        For shapes that do not match, a term with ``|alpha| >= 1``, negative variances,
+        or a mode without any layer.
+
     Examples
     --------
     >>> import numpy as np
@@ -321,10 +357,8 @@ def steady_state_gains(
     n_iter = 0
     # Only the modes that have not converged iterate on, and a mode also stops once its
     # Riccati residual is below tol (with poles close to the unit circle P is large and
-    # its rounding keeps the step above tol). Measured on PFC's maunakea model (4610
-    # modes, up to 14 terms, 1603 modes of nearly undamped layer terms): iterating all
-    # modes until every step was below tol ran to the cap of 60 steps (40 s); per-mode
-    # stopping took 9 s (23 steps for the slowest), with the residual test 7 s (11).
+    # its rounding keeps the step above tol): on PFC's models with nearly undamped layer
+    # terms, iterating every mode until every step was below tol ran to the cap.
     active = np.arange(n_modes)
     for n_iter in range(1, max_iter + 1):  # noqa: B007
         pa, aa, ca, qa, ra = p[active], a[active], c[active], q[active], rn[active]

@@ -1,4 +1,14 @@
-"""State-space models of AR(1) layers: the full model of the study and the reduced one."""
+"""State-space models of AR(1) layers: the full model of the study and the reduced one.
+
+Every Fourier mode's coefficient is modelled as a sum of independent complex AR(1) terms,
+one per wind layer plus a quasi-static DC term [Poyneer2007]_; the two formulations and
+their equivalence at lag 2 are on the theory page, docs/theory.rst.
+
+References
+----------
+.. [Poyneer2007] L. A. Poyneer, B. A. Macintosh, J.-P. Veran, "Fourier transform wavefront
+   control with adaptive prediction of the atmosphere", JOSA A 24, 2645 (2007).
+"""
 
 from __future__ import annotations
 
@@ -51,8 +61,24 @@ class LayerModel:
     def psd(self, freqs_hz: np.ndarray) -> np.ndarray:
         """Model density per Hz, ``dt (sum_j s2_j / |1 - alpha_j e^{-i w}|^2 + r)``.
 
-        ``w = 2 pi f dt``; the unit of :class:`lqgfourier.spectra.ModePSD` (it integrates
-        over ``[-1/(2 dt), 1/(2 dt))`` Hz to the variance of the measured coefficient).
+        Parameters
+        ----------
+        freqs_hz : array_like
+            Frequencies in Hz; ``w = 2 pi f dt``.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``freqs_hz``, in the unit of :class:`lqgfourier.pfc.ModePSD`: it
+            integrates over ``[-1/(2 dt), 1/(2 dt))`` Hz to the variance of the measured
+            coefficient.
+
+        Examples
+        --------
+        >>> from lqgfourier.kalman import layer_model
+        >>> m = layer_model([0.5], [1.0], dt=1e-3)
+        >>> float(m.psd(0.0))  # dt * 1 / (1 - 0.5)**2
+        0.004
         """
         w = 2 * np.pi * np.asarray(freqs_hz, dtype=float) * self.dt
         z = np.exp(-1j * w)[..., None]
@@ -87,6 +113,12 @@ def layer_model(
     Returns
     -------
     LayerModel
+
+    Raises
+    ------
+    ValueError
+        For no term, a term with ``|alpha| >= 1``, ``sigma2`` of another length, negative
+        or all zero, or a negative ``noise_var``.
 
     Examples
     --------
@@ -164,8 +196,12 @@ class StateSpaceModel:
 
         Inputs are the real and imaginary parts of ``(w_1, ..., w_L, d)``, outputs the
         real and imaginary parts of ``(y, prediction)``; the state is
-        :func:`real_vector` of the complex state. python-control keeps only real
-        matrices, hence the real form.
+        :func:`~lqgfourier.core.real_vector` of the complex state. python-control keeps
+        only real matrices, hence the real form.
+
+        Returns
+        -------
+        control.StateSpace
         """
         import control
 
@@ -195,6 +231,11 @@ def reduced_model(layers: LayerModel, *, lag: int = 2) -> StateSpaceModel:
     StateSpaceModel
         ``A = diag(alpha)``, ``C = (1, ..., 1)``, ``Q = diag(sigma2)``, ``G = 0``,
         ``H = C A^lag``.
+
+    Raises
+    ------
+    ValueError
+        If ``lag < 1``.
 
     Examples
     --------
@@ -229,7 +270,8 @@ def study_model(layers: LayerModel) -> StateSpaceModel:
     where the AR(1) terms sum to ``phi(t+2)``. Dynamics ``x_j <- alpha_j x_j + w_j``,
     ``phi(t+2) <- sum_j x_j``, the phases and commands shift down, ``d(t)`` enters
     through ``G``; the sensor reads ``y(t) = phi(t-1) - d(t-1)`` (``C``), and the
-    prediction is the ``phi(t+1)`` entry (``H``) [Fowler2022]_.
+    prediction is the ``phi(t+1)`` entry (``H``) [Fowler2022]_. The study counts ``L``
+    wind layers plus the DC layer, hence its "L + 6".
 
     Parameters
     ----------
@@ -240,6 +282,11 @@ def study_model(layers: LayerModel) -> StateSpaceModel:
     -------
     StateSpaceModel
         ``lag = 2``, ``formulation = "study"``.
+
+    References
+    ----------
+    .. [Fowler2022] J. Fowler, M. van Kooten, R. Jensen-Clem, "Battle of the predictive
+       wavefront controls", Proc. SPIE 12185 (2022), appendix.
 
     Examples
     --------

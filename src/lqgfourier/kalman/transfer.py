@@ -11,6 +11,7 @@ from ..core.validation import check_int
 
 if TYPE_CHECKING:
     import control
+from ..core.realform import real_transfer_function
 
 __all__ = ["filter_polynomials", "mode_state_space", "mode_transfer_function"]
 
@@ -100,12 +101,11 @@ def mode_transfer_function(
     num, den = filter_polynomials(alpha, gain, lag=lag)
     if _real_polynomials(num, den):
         return control.tf(num.real, den.real, dt)
-    both = np.convolve(den, np.conj(den)).real
-    cross = np.convolve(num, np.conj(den))
-    re_num, im_num = cross.real, cross.imag  # (N conj(D) + conj(N) D) / 2 = Re(N conj(D))
     if real_input:
-        return control.tf(re_num, both, dt)
-    return control.tf([[re_num, -im_num], [im_num, re_num]], [[both, both], [both, both]], dt)
+        # (N conj(D) + conj(N) D) / 2 = Re(N conj(D)), over D conj(D).
+        both = np.convolve(den, np.conj(den)).real
+        return control.tf(np.convolve(num, np.conj(den)).real, both, dt)
+    return real_transfer_function(num, den, dt)
 
 
 def mode_state_space(
@@ -126,7 +126,7 @@ def mode_state_space(
 
     python-control keeps only real matrices. A filter with real ``alpha`` and ``gain``
     is returned as a SISO system on ``L`` states; a complex one in the real form
-    (:func:`lqgfourier.statespace.real_form`) on ``2 L`` states, inputs and outputs the
+    (:func:`lqgfourier.core.real_form`) on ``2 L`` states, inputs and outputs the
     interleaved ``(Re, Im)`` of the measurement and of the prediction, i.e. the 2x2 block
     ``[[Re H, -Im H], [Im H, Re H]]``. With ``real_input`` (a real signal, the prediction
     taken as the real part) only the first input column and the first output row are

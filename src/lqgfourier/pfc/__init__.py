@@ -8,7 +8,8 @@ from .layer_terms import fill_unresolved, layer_model_peaks, layer_peaks, layer_
 from .noise_floor import estimate_noise_var
 from .peak_fitting import fit_peaks
 from .peak_model import ar1_welch_psd
-from .peaks import FitSummary, Peak, PeakFit, mirror_peaks
+from .peaks import FitSummary, Peak, PeakFit, mirror_peaks, screen_peak_fit
+from .pipeline import PFCModel, fit_pfc
 from .psd import ModePSD, ar1_psd, mode_psd, welch_dof
 from .summary import PFCFitSummary
 from .wind import WindLayer, identify_layers
@@ -19,6 +20,7 @@ __all__ = [
     "IdentificationRow",
     "ModePSD",
     "PFCFitSummary",
+    "PFCModel",
     "Peak",
     "PeakFit",
     "PeakIdentification",
@@ -28,6 +30,7 @@ __all__ = [
     "estimate_noise_var",
     "fill_unresolved",
     "fit_peaks",
+    "fit_pfc",
     "identify_layers",
     "layer_model_peaks",
     "layer_peaks",
@@ -35,5 +38,6 @@ __all__ = [
     "mirror_peaks",
     "mode_psd",
     "peak_identification",
+    "screen_peak_fit",
     "welch_dof",
 ]

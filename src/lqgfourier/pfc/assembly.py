@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..transforms.edge import EdgeTransform
 from .peaks import Peak
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = []
 

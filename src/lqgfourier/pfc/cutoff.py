@@ -1,16 +1,13 @@
-"""The layer cutoff: below it, modes use the layer-only model; chosen on the training tail."""
+"""The layer cutoff of PFC: below it, modes use the layer-only model; chosen on the training
+tail.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from ..kalman.filter_bank import bank_from_gains
+from ..kalman.bank import bank_from_gains
 from ..transforms.edge import EdgeTransform
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["LAYER_CUTOFFS"]
 
@@ -62,8 +59,9 @@ def _choose_cutoff(
     *,
     lag: int,
 ) -> tuple[float, dict[float, float]]:
-    """The cutoff of :data:`LAYER_CUTOFFS` whose filter predicts the end of the training
-    set best, by the pupil RMS of the residual screens (piston removed); 0 unless the best
+    """The cutoff of :data:`LAYER_CUTOFFS` that predicts the end of the training set best.
+
+    Scored by the pupil RMS of the residual screens (piston removed); 0 unless the best
     beats it by more than :data:`_CUTOFF_MARGIN`.
 
     The residual of each coefficient is that of the filter it would get (``fitted``:
@@ -71,8 +69,8 @@ def _choose_cutoff(
     from the layer-only model), so both filters run once over ``tail`` (T, M) and each
     cutoff costs one inverse transform. The score is taken on the screens, not on the
     coefficients: the padded grid's coefficients also carry the extension outside the
-    pupil, whose error does not count (measured on single-14: the layer-only model had the
-    larger coefficient error on 1475 of its 1603 modes, but 3.6x less RMS in the pupil).
+    pupil, whose error does not count (a model can have the larger coefficient error and
+    still the smaller residual in the pupil).
     """
     from ..core.metrics import residual_rms
 

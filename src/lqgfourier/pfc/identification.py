@@ -119,7 +119,7 @@ def peak_identification(
     Parameters
     ----------
     peaks : PeakFit
-        Fitted peaks; use :func:`~lqgfourier.spectra.mirror_peaks` to count over the full
+        Fitted peaks; use :func:`~lqgfourier.pfc.mirror_peaks` to count over the full
         grid as the study did.
     true_velocities : sequence of (vx, vy) or of objects with ``.vx``, ``.vy``
         True layer velocities in m/s (e.g. ``lf.atmosphere.profile("single-14")``).
@@ -138,6 +138,17 @@ def peak_identification(
     Returns
     -------
     PeakIdentification
+
+    Raises
+    ------
+    ValueError
+        If ``peaks`` is not a :class:`PeakFit`, ``true_velocities`` is empty, or an
+        option is invalid.
+
+    References
+    ----------
+    .. [Fowler2022] J. Fowler, M. van Kooten, R. Jensen-Clem, "Battle of the predictive
+       wavefront controls", Proc. SPIE 12185 (2022).
 
     Examples
     --------

@@ -1,18 +1,17 @@
-"""Per-mode models from the wind layers: missing layers added, pruning, the layer-only model."""
+"""Per-mode models of PFC from the wind layers: missing layers added, pruning, the
+layer-only model.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..transforms.edge import EdgeTransform
 from .layer_terms import layer_model_peaks, layer_peaks, layer_shares
 from .peaks import Peak, PeakFit
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = []
 
@@ -87,9 +86,8 @@ def _add_missing_layers(
 
     A mode's PSD often shows only some of the layers (peaks merged with others or with DC,
     or too weak to pass the prominence test). Each missing layer gets the term of
-    :func:`lqgfourier.wind.layer_peaks` (the layer's ``|a|`` and its share of the mode's
-    variance). On the Maunakea profile this took PFC from 0.51x to 0.41x the
-    quasi-integrator; single-layer atmospheres are unchanged.
+    :func:`lqgfourier.pfc.layer_peaks` (the layer's ``|a|`` and its share of the mode's
+    variance).
     """
 
     strong = [layer for layer in layers if layer.power_share >= min_share]

@@ -54,6 +54,12 @@ def layer_peaks(
     tuple of tuple of Peak
         ``kind="wind"`` peaks per mode.
 
+    Raises
+    ------
+    ValueError
+        For a ``variance`` of the wrong shape or negative, a layer's ``alpha_abs``
+        outside (0, 1), or a non-positive ``diameter`` or ``dt``.
+
     Examples
     --------
     >>> import lqgfourier as lf
@@ -123,9 +129,7 @@ def layer_shares(
 
     :attr:`WindLayer.power_share` instead sums the peaks that the vote assigned to each
     layer over all modes, which the low-order modes dominate, where peaks merge with each
-    other and with DC. Measured on ``simulate("maunakea")`` (seeds 0 and 1, 48 x 48, 10 000
-    frames): this estimate is within 0.013 of the true weights (0.369, 0.219, 0.127, 0.111,
-    0.101, 0.046, 0.027), where ``power_share`` was off by up to 0.54.
+    other and with DC; the modes used here avoid that bias.
 
     Parameters
     ----------
@@ -146,6 +150,11 @@ def layer_shares(
     ndarray, shape (len(layers),)
         Shares summing to 1. If no mode qualifies (or the fractions are all zero), the
         normalised :attr:`WindLayer.power_share` values.
+
+    Raises
+    ------
+    ValueError
+        If ``fit`` is not a :class:`PeakFit`, or for a non-positive ``diameter``.
 
     Examples
     --------
@@ -229,11 +238,10 @@ def layer_model_peaks(
     mode's coefficient by ``2 pi nu dt`` per frame), while an AR(1) term of ``|a| < 1`` and
     the study's quasi-static DC term model them as rough processes whose increments are
     white; the Kalman filter of such a model cannot extrapolate the rotation and acts like
-    the integrator. PFC with the per-mode PSD fits did worse than the quasi-integrator on
-    the lowest modes of ``simulate("maunakea")`` (1.27x its error energy on the 6 cells
-    ``|k| < 2``); see :class:`lqgfourier.PFC` (``layer_cutoff``) for the measured effect.
-    The frequencies come from the global layers, so the 2 Hz Welch resolution, which
-    leaves the peaks of these modes merged with each other and with DC, is no limit.
+    the integrator (:class:`lqgfourier.PFC`'s ``layer_cutoff`` chooses the modes that
+    use this model). The frequencies come from the global layers, so the Welch
+    resolution, which leaves the peaks of these modes merged with each other and with DC,
+    is no limit.
 
     Parameters
     ----------
@@ -251,9 +259,8 @@ def layer_model_peaks(
     variance : array_like, shape (len(modes),)
         Variance of each mode's coefficient.
     radius : float, optional
-        ``|alpha|`` of every term, in (0, 1) (default ``1 - 1e-5``: on ``simulate``'s
-        atmospheres the prediction improved as the radius approached 1 and saturated
-        around ``1 - 1e-5``).
+        ``|alpha|`` of every term, in (0, 1) (default ``1 - 1e-5``: close to 1, a
+        nearly undamped rotation).
 
     Returns
     -------
@@ -261,6 +268,12 @@ def layer_model_peaks(
         ``kind="wind"`` terms per mode, one per layer by increasing frequency (layers of
         zero share omitted; layers at the same frequency in a mode merged into one term
         with the summed variance, which is exact).
+
+    Raises
+    ------
+    ValueError
+        For ``radius`` outside (0, 1), ``shares`` or ``variance`` of the wrong shape or
+        negative, or a layer's ``alpha_abs`` outside (0, 1).
 
     Examples
     --------
@@ -329,7 +342,7 @@ def fill_unresolved(
     Parameters
     ----------
     fit : PeakFit
-        From :func:`~lqgfourier.spectra.fit_peaks`.
+        From :func:`~lqgfourier.pfc.fit_peaks`.
     layers : sequence of WindLayer
         From :func:`identify_layers`.
     diameter : float
@@ -342,6 +355,11 @@ def fill_unresolved(
     Returns
     -------
     PeakFit
+
+    Raises
+    ------
+    ValueError
+        If ``fit`` is not a :class:`PeakFit`, or ``variance`` has the wrong shape.
     """
     if not isinstance(fit, PeakFit):
         raise ValueError(f"fit must be a PeakFit, got {type(fit).__name__}")

@@ -45,6 +45,12 @@ def estimate_noise_var(
         Noise variance per frame of each mode, the coefficient's unit squared. An upper
         bound where signal reaches into the band.
 
+    Raises
+    ------
+    ValueError
+        If ``psd`` is not a :class:`ModePSD`, ``band`` is not ``0 <= low < high <= 1`` or
+        holds no bin, or ``statistic`` is unknown.
+
     Examples
     --------
     >>> import numpy as np

@@ -184,6 +184,11 @@ def ar1_welch_psd(
     ndarray
         Expected density per Hz, shaped like ``freqs_hz``.
 
+    Raises
+    ------
+    ValueError
+        If ``|alpha|`` is not in (0, 1), ``dt <= 0`` or ``nperseg < 8``.
+
     Examples
     --------
     >>> import numpy as np
@@ -505,3 +510,89 @@ def _peak_starts(
     centre = model.value_and_jacobian(np.zeros((y.shape[0], 1)), d0, u, 0.0)[0]
     log_amp = ly[:, half] - centre[:, 0]
     return np.stack([d0, u, log_amp], axis=1)
+
+
+def _pair_starts(
+    model: _PeakModel,
+    first: np.ndarray,
+    excess: np.ndarray,
+    centre: np.ndarray,
+    level_at_dc: np.ndarray,
+) -> np.ndarray:
+    """Start points ``(d, u, log_amp, u_dc, log_amp_dc)`` of joint shoulder fits, (n, 5).
+
+    The layer at ``centre + d`` bins from the fit ``first`` (n, 3) of its excess over the
+    mirror image where finite (``u`` kept within +-4), else at ``centre`` with
+    ``|a| = 0.999`` and its height the central ``excess``; the DC layer has
+    ``|a| = 0.999`` and makes up the rest of the density ``level_at_dc`` at 0 Hz (at
+    least a tenth of it).
+    """
+    n = centre.size
+    have = np.isfinite(first[:, 0])
+    u999 = model.u_of(0.999)
+    d_s = np.where(have, first[:, 0], 0.0)
+    u_s = np.where(have, np.clip(first[:, 1], -4.0, 4.0), u999)
+    unit = model.value_and_jacobian(np.zeros((n, 1)), 0.0, u_s, 0.0)[0][:, 0]
+    la_s = np.where(have, first[:, 2], np.log(excess) - unit)
+    at_dc = np.exp(model.value_and_jacobian(np.zeros((n, 1)), centre + d_s, u_s, la_s)[0][:, 0])
+    level = np.maximum(level_at_dc - at_dc, 0.1 * level_at_dc)
+    unit_dc = model.value_and_jacobian(np.zeros((1, 1)), 0.0, u999, 0.0)[0][0, 0]
+    return np.stack([d_s, u_s, la_s, np.full(n, u999), np.log(level) - unit_dc], axis=1)
+
+
+def _fit_dc_layers(
+    model: _PeakModel,
+    data: np.ndarray,
+    dc: int,
+    *,
+    half: int,
+    core_dex: float,
+    dc_alpha: float,
+    polish: bool,
+    unbias: float,
+) -> np.ndarray:
+    """The DC layer of every mode of ``data`` (0 Hz at bin ``dc``), fitted.
+
+    A real windowed AR(1) centred at 0 Hz is fitted to the core (within ``half`` bins and
+    ``core_dex`` decades of the top) of the symmetric part ``min(S(nu), S(-nu))`` of each
+    DC peak, all modes at once by :func:`_batch_lm` and then by ``curve_fit`` where that
+    did not converge (always with ``polish``); the level is multiplied by ``unbias``.
+    Returns ``(|a|, dt sigma2)`` per mode, NaN where the fit failed.
+    """
+    dc_fit = np.full((data.shape[0], 2), np.nan)
+    lags = np.arange(half + 1)
+    sym = np.minimum(data[:, dc + lags], data[:, dc - lags])
+    good = (sym > 0) & (sym >= sym[:, :1] * 10.0 ** (-core_dex))
+    good = np.cumprod(good, axis=1).astype(bool)
+    x_sym = np.concatenate([-lags[:0:-1], lags]).astype(float)
+    y_sym = np.concatenate([sym[:, :0:-1], sym], axis=1)
+    w_sym = np.concatenate([good[:, :0:-1], good], axis=1)
+    rows = np.flatnonzero(good.sum(axis=1) >= 2)
+    if not rows.size:
+        return dc_fit
+    grid = np.broadcast_to(x_sym, (rows.size, x_sym.size))
+    u999 = model.u_of(dc_alpha if model.lo < dc_alpha < model.hi else 0.999)
+    unit = model.value_and_jacobian(np.zeros((1, 1)), 0.0, u999, 0.0)[0][0, 0]
+    start = np.stack(
+        [np.zeros(rows.size), np.full(rows.size, u999), np.log(sym[rows, 0]) - unit], axis=1
+    )
+    frozen = np.zeros((rows.size, 3), dtype=bool)
+    frozen[:, 0] = True
+    params, ok, conv = _batch_lm(
+        lambda q, idx: model.value_and_jacobian(grid[idx], 0.0, q[:, 1], q[:, 2]),
+        start,
+        np.log(np.where(w_sym[rows], y_sym[rows], 1.0)),
+        w_sym[rows].astype(float),
+        frozen,
+    )
+    for i in np.flatnonzero(ok).tolist():
+        row = int(rows[i])
+        u, log_amp = float(params[i, 1]), float(params[i, 2])
+        res: tuple[float, float, float] | None = (0.0, model.radius(u), math.exp(log_amp))
+        if polish or not conv[i]:
+            sel = w_sym[row]
+            refined = model.fit(x_sym[sel], y_sym[row, sel], (0.0, u, log_amp), fixed_d0=True)
+            res = refined if refined is not None else res
+        assert res is not None
+        dc_fit[row] = (res[1], res[2] * unbias)
+    return dc_fit

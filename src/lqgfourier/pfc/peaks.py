@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.validation import check_int
+from ..transforms.grid import ModeGrid
 from .psd import ar1_psd
 
-__all__ = ["FitSummary", "Peak", "PeakFit", "mirror_peaks"]
+__all__ = ["FitSummary", "Peak", "PeakFit", "mirror_peaks", "screen_peak_fit"]
 
 
 @dataclass(frozen=True)
@@ -19,18 +21,18 @@ class Peak:
     Attributes
     ----------
     k, l : int
-        The Fourier mode (DESIGN.md's indices); for :class:`~lqgfourier.Modes` data
-        ``k`` is the column index and ``l = 0``.
+        The Fourier mode (see the conventions page, docs/conventions.rst); for
+        :class:`~lqgfourier.Modes` data ``k`` is the column index and ``l = 0``.
     freq_hz : float
-        Peak frequency in Hz, DESIGN.md's sign (a layer ``(vx, vy)`` puts mode ``(k, l)``
-        at ``-(k vx + l vy) / D``).
+        Peak frequency in Hz, signed: a layer ``(vx, vy)`` puts mode ``(k, l)`` at
+        ``-(k vx + l vy) / D``.
     alpha : complex
         AR(1) coefficient ``|a| exp(2 pi i freq_hz dt)``.
     sigma2 : float
         Driving-noise variance per frame, the coefficient's unit squared.
     kind : {"dc", "fit", "wind"}
         ``"dc"``: the 0 Hz layer; ``"fit"``: fitted to a PSD peak; ``"wind"``: frequency
-        assigned from the global wind layers (:func:`lqgfourier.wind.layer_peaks`).
+        assigned from the global wind layers (:func:`lqgfourier.pfc.layer_peaks`).
     """
 
     k: int
@@ -51,15 +53,49 @@ class Peak:
         return self.sigma2 / (1.0 - abs(self.alpha) ** 2)
 
     def psd(self, freqs_hz: np.ndarray, *, dt: float) -> np.ndarray:
-        """The layer's density per Hz at ``freqs_hz`` (see :func:`ar1_psd`)."""
+        """The layer's density per Hz (see :func:`ar1_psd`).
+
+        Parameters
+        ----------
+        freqs_hz : array_like
+            Frequencies in Hz.
+        dt : float
+            Frame time in seconds.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``freqs_hz``, in the coefficient's unit squared per Hz.
+
+        Examples
+        --------
+        >>> from lqgfourier.pfc import Peak
+        >>> float(Peak(1, 0, 0.0, 0.5, 1.0, "fit").psd(0.0, dt=1e-3))  # dt / (1 - 0.5)**2
+        0.004
+        """
         return ar1_psd(freqs_hz, self.alpha, self.sigma2, dt=dt)
 
     def conjugate(self, n: int | None = None) -> Peak:
         """The same layer seen in mode ``(-k, -l)``, whose coefficient is ``conj(c[k, l])``.
 
         ``conj(x)`` follows ``conj(x)(t+1) = conj(a) conj(x)(t) + conj(w)``: frequency
-        ``-freq_hz``, coefficient ``conj(alpha)``, the same ``sigma2``. With ``n`` the mode
-        indices are wrapped into ``[-n/2, n/2)``.
+        ``-freq_hz``, coefficient ``conj(alpha)``, the same ``sigma2``.
+
+        Parameters
+        ----------
+        n : int, optional
+            Grid side: wrap the mode indices into ``[-n/2, n/2)``.
+
+        Returns
+        -------
+        Peak
+
+        Examples
+        --------
+        >>> from lqgfourier.pfc import Peak
+        >>> p = Peak(3, -8, 30.0, 0.9j, 1.0, "fit").conjugate(16)
+        >>> (p.k, p.l), p.freq_hz, p.alpha
+        ((-3, -8), -30.0, -0.9j)
         """
         k, l = -self.k, -self.l
         if n is not None:
@@ -160,11 +196,33 @@ class PeakFit:
         return len(self.modes)
 
     def all_peaks(self, kind: str | None = None) -> tuple[Peak, ...]:
-        """Every peak of every mode, flattened; only those of ``kind`` if given."""
+        """Every peak of every mode, flattened.
+
+        Parameters
+        ----------
+        kind : {"dc", "fit", "wind"}, optional
+            Only the peaks of this kind.
+
+        Returns
+        -------
+        tuple of Peak
+        """
         return tuple(p for mode in self.peaks for p in mode if kind is None or p.kind == kind)
 
     def model_psd(self, freqs_hz: np.ndarray, *, include_dc: bool = True) -> np.ndarray:
-        """Sum of each mode's AR(1) densities per Hz, shape (n_modes, n_freq)."""
+        """Sum of each mode's AR(1) densities per Hz.
+
+        Parameters
+        ----------
+        freqs_hz : array_like, shape (n_freq,)
+            Frequencies in Hz.
+        include_dc : bool, optional
+            Include the DC layers.
+
+        Returns
+        -------
+        ndarray, shape (n_modes, n_freq)
+        """
         freqs_hz = np.asarray(freqs_hz, dtype=float)
         out = np.zeros((self.n_modes, freqs_hz.size))
         for m, layers in enumerate(self.peaks):
@@ -180,7 +238,7 @@ def mirror_peaks(fit: PeakFit, n: int) -> PeakFit:
     Real screens give ``c[-k, -l] = conj(c[k, l])``: the partner's PSD is the mirror image
     ``S_{-k,-l}(nu) = S_{k,l}(-nu)`` (exactly, also for the Welch estimate with a real
     window), so its layers are the conjugates (:meth:`Peak.conjugate`). Fitting the
-    Hermitian half (:func:`lqgfourier.fourier.hermitian_half`) and mirroring halves the
+    Hermitian half (:func:`lqgfourier.transforms.hermitian_half`) and mirroring halves the
     fitting time and gives the same models.
 
     Parameters
@@ -245,3 +303,57 @@ def mirror_peaks(fit: PeakFit, n: int) -> PeakFit:
         resolution_hz=fit.resolution_hz,
         dt=fit.dt,
     )
+
+
+def screen_peak_fit(fit: PeakFit, grid: ModeGrid) -> PeakFit:
+    """A model-grid fit relabelled on the screen's modes, conjugate partners included.
+
+    The screen's mode ``(k, l)`` is the model's ``grid.to_model((k, l))``; a mode whose
+    model mode is not a row of ``fit`` takes its partner's peaks, conjugated
+    (:meth:`Peak.conjugate`). Frequencies are unchanged: both grids give a layer the
+    frequency ``-(k vx + l vy) / D``.
+
+    Parameters
+    ----------
+    fit : PeakFit
+        A fit of one mode of each conjugate pair of the model grid.
+    grid : ModeGrid
+        The model grid and the screen's.
+
+    Returns
+    -------
+    PeakFit
+        One row per screen mode, in numpy's FFT layout order (:meth:`ModeGrid.modes`);
+        the summary is ``fit``'s.
+
+    Raises
+    ------
+    ValueError
+        If neither mode of some conjugate pair is in ``fit``, or the model grid is not a
+        multiple of the screen's.
+    """
+    size = grid.size
+
+    def wrap(v: int) -> int:  # into [-size/2, size/2): rfft2 labels k = size/2 as +size/2
+        return (v + size // 2) % size - size // 2
+
+    index = {(wrap(k), wrap(l)): m for m, (k, l) in enumerate(fit.modes)}
+    peaks: list[tuple[Peak, ...]] = []
+    status: list[str] = []
+    modes = grid.modes()
+    for k, l in modes:
+        km, lm = grid.to_model((k, l))
+        conjugate = (km, lm) not in index
+        if conjugate:
+            km, lm = wrap(-km), wrap(-lm)
+        if (km, lm) not in index:
+            raise ValueError(f"fit has neither mode of the conjugate pair of screen mode {(k, l)}")
+        m = index[(km, lm)]
+        peaks.append(
+            tuple(
+                dataclasses.replace(p.conjugate() if conjugate else p, k=k, l=l)
+                for p in fit.peaks[m]
+            )
+        )
+        status.append(fit.status[m])
+    return dataclasses.replace(fit, peaks=tuple(peaks), modes=tuple(modes), status=tuple(status))

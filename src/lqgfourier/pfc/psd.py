@@ -1,4 +1,10 @@
-"""Welch power spectral densities of modal coefficients, and the AR(1) density."""
+"""Welch power spectral densities of modal coefficients, and the AR(1) density.
+
+Densities are two-sided, per Hz, with numpy's transform sign (a tone
+``exp(+2 pi i nu0 t)`` lands at ``+nu0``), so that a frozen-flow layer puts the peak of
+mode ``(k, l)`` at ``nu = -(k vx + l vy) / D``; the sign and unit derivations are on the
+theory page, docs/theory.rst.
+"""
 
 from __future__ import annotations
 
@@ -111,6 +117,30 @@ def welch_dof(window: WindowLike, nperseg: int, noverlap: int, n_frames: int) ->
     ``nu = 2 K / (1 + 2 sum_{m=1}^{K-1} (1 - m/K) rho_m^2)`` with ``K`` segments and
     ``rho_m`` the overlap correlation of the window at a shift of ``m`` segment steps
     ([Percival1993]_, eq. 292b).
+
+    Parameters
+    ----------
+    window : str or tuple
+        Window for :func:`scipy.signal.get_window`.
+    nperseg : int
+        Segment length in frames.
+    noverlap : int
+        Overlap of consecutive segments in frames.
+    n_frames : int
+        Length of the series in frames.
+
+    Returns
+    -------
+    float
+        ``nu``.
+
+    Examples
+    --------
+    Segments that do not overlap are independent: two degrees of freedom each.
+
+    >>> from lqgfourier.pfc import welch_dof
+    >>> welch_dof("hamming", 256, 0, 4096)
+    32.0
     """
     win = scipy.signal.get_window(window, nperseg)
     step = nperseg - noverlap

@@ -3,12 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 from .peaks import FitSummary
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["PFCFitSummary"]
 
@@ -34,7 +30,7 @@ class PFCFitSummary:
         Fitted PSD peaks over all modes.
     n_failed_fits : int
         Candidate peaks whose AR(1) fit failed (dropped, see
-        :class:`lqgfourier.spectra.FitSummary`).
+        :class:`lqgfourier.pfc.FitSummary`).
     n_layers_max : int
         Largest number of AR(1) terms of a mode (the DC term included).
     n_dare_fallback : int
@@ -43,7 +39,7 @@ class PFCFitSummary:
         Modes filtered with the direct update (ill-conditioned modal form).
     n_layer_model : int
         Modes below the layer cutoff whose filter uses the layer-only model
-        (:func:`lqgfourier.wind.layer_model_peaks`) instead of their PSD fit.
+        (:func:`lqgfourier.pfc.layer_model_peaks`) instead of their PSD fit.
     layer_cutoff : float
         The cutoff used (chosen by ``layer_cutoff="auto"``), a fraction of Nyquist.
     cutoff_rms_nm : dict of float to float
@@ -55,7 +51,7 @@ class PFCFitSummary:
         Edge handling (``"modes"`` for Modes data).
     grid_size : int
         Side of the periodic grid of the modes (0 for Modes data).
-    peak_summary : lqgfourier.spectra.FitSummary
+    peak_summary : lqgfourier.pfc.FitSummary
         The peak fitter's own counts.
     timings_s : dict of str to float
         Wall time of each stage.

@@ -1,4 +1,10 @@
-"""Wind layers identified jointly from the fitted peaks of all modes."""
+"""Wind layers identified jointly from the fitted peaks of all modes.
+
+A frozen-flow layer of velocity ``(vx, vy)`` puts the peak of mode ``(k, l)`` at
+``nu = -(k vx + l vy) / D``, so each fitted peak constrains the velocity to a line in the
+velocity plane; :func:`identify_layers` finds where the lines of many modes cross (see
+the theory page, docs/theory.rst).
+"""
 
 from __future__ import annotations
 
@@ -22,7 +28,8 @@ class WindLayer:
     Attributes
     ----------
     vx, vy : float
-        Velocity in m/s, DESIGN.md's sign (the turbulence moves towards +x/+y).
+        Velocity in m/s; the turbulence moves towards +x/+y (see the conventions page,
+        docs/conventions.rst).
     power_share : float
         Share of the variance of all fitted peaks that the layer's peaks carry, in [0, 1].
     n_modes : int
@@ -51,7 +58,26 @@ class WindLayer:
         return math.degrees(math.atan2(self.vy, self.vx))
 
     def frequency_hz(self, k: Any, l: Any, diameter: float) -> np.ndarray:
-        """The layer's frequency ``-(k vx + l vy) / diameter`` in mode(s) ``(k, l)``."""
+        """The layer's frequency ``-(k vx + l vy) / diameter`` in mode(s) ``(k, l)``.
+
+        Parameters
+        ----------
+        k, l : int or array_like of int
+            Mode indices, broadcast together.
+        diameter : float
+            Side of the grid in metres.
+
+        Returns
+        -------
+        ndarray
+            Frequency in Hz.
+
+        Examples
+        --------
+        >>> from lqgfourier.pfc import WindLayer
+        >>> float(WindLayer(2.0, 13.5, 1.0, 1, 0.99, 0.0).frequency_hz(-19, -15, 8.0))
+        30.0625
+        """
         return -(np.asarray(k) * self.vx + np.asarray(l) * self.vy) / diameter
 
 
@@ -76,7 +102,7 @@ def _flatten(peaks: PeakFit | Iterable[Any]) -> list[Peak]:
             for p in item:
                 if not isinstance(p, Peak):
                     raise ValueError(
-                        f"peaks must hold lqgfourier.spectra.Peak objects, got {type(p).__name__}"
+                        f"peaks must hold lqgfourier.pfc.Peak objects, got {type(p).__name__}"
                     )
                 out.append(p)
     return out
@@ -184,7 +210,7 @@ def identify_layers(
     Parameters
     ----------
     peaks : PeakFit or iterable of Peak (or of sequences of Peak)
-        Per-mode peaks, e.g. :attr:`PeakFit.peaks` of :func:`~lqgfourier.spectra.fit_peaks`.
+        Per-mode peaks, e.g. :attr:`PeakFit.peaks` of :func:`~lqgfourier.pfc.fit_peaks`.
     diameter : float
         ``D``, the side of the grid in metres.
     n : int, optional
@@ -202,10 +228,10 @@ def identify_layers(
         Minimum number of modes supporting a layer; default the larger of 10 and
         ``min_fraction`` of the modes with fitted peaks.
     min_fraction : float, optional
-        Default 0.2. Measured on the study's hcipy atmospheres (48x48, 10 000 frames): the
-        seven Maunakea layers are each supported by 41-80 % of the modes, while spurious
-        "layers" (sidebands of hcipy's pixel-crossing interpolation artefacts in the modes
-        near the Nyquist edge) gather at most 12 %.
+        Fraction of the modes with fitted peaks that must support a layer, for the
+        default ``min_modes`` (default 0.2: real layers are supported by many modes,
+        spurious "layers", such as sidebands of hcipy's pixel-crossing interpolation
+        artefacts near the Nyquist edge, by few).
 
     Returns
     -------
@@ -215,7 +241,7 @@ def identify_layers(
     Raises
     ------
     ValueError
-        For bad options or peaks that are not :class:`~lqgfourier.spectra.Peak`.
+        For bad options or peaks that are not :class:`~lqgfourier.pfc.Peak`.
 
     References
     ----------

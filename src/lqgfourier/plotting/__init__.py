@@ -4,7 +4,7 @@ from .maps import plot_margin_map, plot_rejection_map
 from .movie import movie_frames, plot_residual_panels, write_residual_movie
 from .responses import plot_bode, plot_nyquist
 from .spectra import plot_psd_peaks
-from .sweeps import plot_sweep
+from .sweeps import plot_sweep, save_sweep_plot
 from .time_domain import plot_contrast_curves, plot_rms_time
 from .training import plot_training_curve
 
@@ -20,5 +20,6 @@ __all__ = [
     "plot_rms_time",
     "plot_sweep",
     "plot_training_curve",
+    "save_sweep_plot",
     "write_residual_movie",
 ]

@@ -188,6 +188,37 @@ def movie_frames(
     The frames start at the first frame where every panel is finite inside the pupil
     (after the predictors' warm-up) and are ``frame_step`` apart (default: evenly over
     the rest of the data), at most ``max_frames`` of them.
+
+    Parameters
+    ----------
+    panels : mapping of str to ndarray, each (n_frames, n, n)
+        Title to screens, as in :func:`write_residual_movie`.
+    pupil : ndarray of bool, shape (n, n), optional
+        Only these pixels must be finite.
+    max_frames : int, optional
+        At most this many frames.
+    frame_step : int, optional
+        Distance between shown frames.
+
+    Returns
+    -------
+    ndarray of int
+        Frame indices, increasing.
+
+    Raises
+    ------
+    ValueError
+        For panels that are not screens of one shape, or if no frame is finite in every
+        panel.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.plotting import movie_frames
+    >>> residual = np.zeros((10, 4, 4))
+    >>> residual[:2] = np.nan  # warm-up
+    >>> movie_frames({"pfc": residual}, max_frames=3).tolist()
+    [2, 5, 8]
     """
     items = _panel_arrays(panels)
     max_frames = check_int(max_frames, "max_frames", minimum=1)
@@ -236,13 +267,13 @@ def write_residual_movie(
     pupil : ndarray of bool, shape (n, n), optional
         Pixels outside are blank. Passing the scored region (``test.inner_mask(7.0)``)
         shows what the WFE table measures: on the full pupil, the upwind edge, where
-        turbulence enters with no history to predict it from, sets a good predictor's
-        colour range (seen with a local EOF on the 14 m/s atmosphere).
+        turbulence enters with no history to predict it from, can set a good predictor's
+        colour range.
     dt : float, optional
         Frame time in s, for the time label (default: frame numbers only).
     max_frames : int, optional
-        At most this many frames in the movie (default 150: about 18 kB and 50 ms per
-        frame with four 48x48 panels at the default size, so ~2.8 MB and ~8 s).
+        At most this many frames in the movie (default 150); the file size and the time
+        to write it grow with it.
     frame_step : int, optional
         Show every ``frame_step``-th frame (default: spread ``max_frames`` over the
         data). See :func:`movie_frames`.
@@ -264,6 +295,12 @@ def write_residual_movie(
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    ValueError
+        For a path that does not end in ``.gif`` or whose folder does not exist, or bad
+        panels or options.
     """
     from matplotlib.animation import PillowWriter
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -282,10 +319,10 @@ def write_residual_movie(
     mask = _pupil_nan(pupil, items[0][1].shape)
     limits = _limits(items, frames, np.isfinite(mask), scale, percentile)
 
-    # Redrawing four colour bars costs ~0.1 s a frame, so the decorations (titles,
+    # Redrawing the colour bars of every frame is slow, so the decorations (titles,
     # colour bars, frames) are drawn once into a background image, and the movie's own
     # figure holds only that image, one bare image per panel at the panels' positions
-    # and the time label: ~10x faster per frame. Bare Figures with an Agg canvas (not
+    # and the time label. Bare Figures with an Agg canvas (not
     # pyplot) are never registered with a GUI backend and are freed on return.
     size = (panel_size_in * len(items), panel_size_in * 0.95)
     decorated = Figure(figsize=size, dpi=dpi)

@@ -28,20 +28,20 @@ def plot_psd_peaks(
     """A mode's Welch PSD with its fitted AR(1) peaks and the expected wind frequencies.
 
     The reference study's Figure 1 [Fowler2022]_. Each fitted peak is drawn as the AR(1)
-    density seen through the Welch window (:func:`lqgfourier.spectra.ar1_welch_psd`),
+    density seen through the Welch window (:func:`lqgfourier.pfc.ar1_welch_psd`),
     which is what the data should show on average; the dotted lines mark ``wind_hz``.
 
     Parameters
     ----------
-    psd : lqgfourier.spectra.ModePSD
-        From :func:`lqgfourier.spectra.mode_psd`, one row per mode of ``fit``.
-    fit : lqgfourier.spectra.PeakFit
-        From :func:`lqgfourier.spectra.fit_peaks` on ``psd``.
+    psd : lqgfourier.pfc.ModePSD
+        From :func:`lqgfourier.pfc.mode_psd`, one row per mode of ``fit``.
+    fit : lqgfourier.pfc.PeakFit
+        From :func:`lqgfourier.pfc.fit_peaks` on ``psd``.
     mode : (int, int) or int
         The Fourier mode ``(k, l)`` (one of ``fit.modes``), or a row index.
     wind_hz : sequence of float, optional
         Frequencies to mark, Hz, e.g. ``[layer.frequency_hz(k, l, D) for layer in
-        layers]`` or :func:`lqgfourier.fourier.wind_frequency_hz` of the true layers.
+        layers]`` or :func:`lqgfourier.transforms.wind_frequency_hz` of the true layers.
     show_dc : bool, optional
         Also draw the DC layer (off by default: the study's rule ``sigma2 = max P`` puts
         it far above the data).
@@ -64,7 +64,7 @@ def plot_psd_peaks(
     from ..pfc.psd import ModePSD
 
     if not isinstance(psd, ModePSD) or not isinstance(fit, PeakFit):
-        raise ValueError("psd must be a ModePSD and fit a PeakFit (lqgfourier.spectra)")
+        raise ValueError("psd must be a ModePSD and fit a PeakFit (lqgfourier.pfc)")
     if psd.n_modes != fit.n_modes:
         raise ValueError(
             f"psd has {psd.n_modes} modes but fit has {fit.n_modes}; pass the fit of this PSD"

@@ -8,13 +8,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..experiments.curves import _METRIC_LABELS, sweep_curves
 from ..experiments.sweep import SweepResult
-from ..experiments.sweep_curves import _METRIC_LABELS, sweep_curves
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["plot_sweep"]
+__all__ = ["plot_sweep", "save_sweep_plot"]
 
 
 def plot_sweep(
@@ -96,3 +96,39 @@ def plot_sweep(
     if curves:
         ax.legend(fontsize="small")
     return ax
+
+
+def save_sweep_plot(
+    result: SweepResult,
+    x: str,
+    path: str | os.PathLike[str],
+    *,
+    metric: str = "wfe_mean_nm",
+    logx: bool = False,
+    logy: bool = False,
+    title: str | None = None,
+    dpi: int = 120,
+) -> None:
+    """Draw :func:`plot_sweep` on a new figure (no pyplot, so any backend) and save it.
+
+    Parameters
+    ----------
+    result : SweepResult
+        The sweep.
+    x, metric, logx, logy
+        As for :func:`plot_sweep`.
+    path : str or path-like
+        The image file to write (its suffix picks the format).
+    title : str, optional
+        Axes title.
+    dpi : int, optional
+        Resolution.
+    """
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = figure.add_subplot()
+    plot_sweep(result, x, metric=metric, ax=ax, logx=logx, logy=logy)
+    if title:
+        ax.set_title(title)
+    figure.savefig(path, dpi=dpi)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.validation import check_positive
 from ..evaluation.contrast import ContrastCurve
-from ..evaluation.replay import ReplayResult
+from ..evaluation.open_loop import ReplayResult
 from .axes import _axes
 
 if TYPE_CHECKING:
@@ -105,7 +105,7 @@ def plot_contrast_curves(
     Parameters
     ----------
     curves : mapping of str to ContrastCurve, or sequence of ContrastCurve
-        From :func:`lqgfourier.contrast.contrast_curves`; a sequence is labelled by each
+        From :func:`lqgfourier.contrast_curves`; a sequence is labelled by each
         curve's ``name``.
     show_psf : bool, optional
         Also draw the curves' non-coronagraphic profiles (dotted), where computed.

@@ -1,14 +1,14 @@
-"""The predictor protocol shared by the integrators, PFC and EOF.
+"""The predictor protocol and the template every predictor of the package follows.
 
-A predictor estimates the wavefront ``lag`` frames ahead of the newest measurement.
-DESIGN.md's causality rule: ``predict(data)[t]`` uses frames ``<= t - lag`` only and is
-NaN where no estimate exists yet (warm-up); ``step(frame)`` pushes the newest frame and
+A predictor estimates the wavefront ``lag`` frames ahead of the newest measurement. The
+causality rule (docs/conventions.rst): ``predict(data)[t]`` uses frames ``<= t - lag`` only
+and is NaN where no estimate exists yet; ``step(frame)`` pushes the newest frame and
 returns the estimate of the frame ``lag`` steps later.
 
-:class:`BasePredictor` holds what every implementation repeats: the scikit-learn estimator
-rules (hyperparameters stored by ``__init__``, fitted state ending in ``_``, a clear error
-when used unfitted) and the checks that the data fed to ``predict`` matches the data seen
-by ``fit``.
+:class:`BasePredictor` is a template: its public methods validate and then call the
+hooks a subclass implements (``_fit``, ``_predict``, ``_step``, ``_reset``,
+``_transfer_function`` and optionally ``_state_space``), so that every predictor checks
+its input the same way and analysis code needs nothing but the protocol.
 """
 
 from __future__ import annotations
@@ -20,21 +20,19 @@ import numpy as np
 
 from ..core.data import DataSet, Modes, Screens
 from ..core.validation import check_int
+from ..transforms.grid import GridName, ModeGrid
 
 if TYPE_CHECKING:
     import control
 
 __all__ = ["BasePredictor", "ModeLike", "NotFittedError", "Predictor"]
 
-
 ModeLike = tuple[int, int] | int
-
-
 """A Fourier mode ``(k, l)`` for :class:`Screens`, a column index for :class:`Modes`."""
 
 
 class NotFittedError(ValueError, AttributeError):
-    """Raised when a predictor is used before :meth:`fit`."""
+    """Raised when a predictor is used before :meth:`~BasePredictor.fit`."""
 
 
 @runtime_checkable
@@ -44,15 +42,47 @@ class Predictor(Protocol):
     lag: int
 
     def fit(self, data: DataSet) -> Self:
-        """Learn from training data; return ``self``."""
+        """Learn from training data.
+
+        Parameters
+        ----------
+        data : Screens or Modes
+            Training data.
+
+        Returns
+        -------
+        self
+        """
         ...
 
     def predict(self, data: DataSet) -> np.ndarray:
-        """Causal estimates shaped like ``data.array``, NaN in warm-up."""
+        """Causal estimates, NaN in warm-up.
+
+        Parameters
+        ----------
+        data : Screens or Modes
+            Test data.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``data.array``.
+        """
         ...
 
     def step(self, frame: np.ndarray) -> np.ndarray:
-        """Push the newest frame; return the estimate ``lag`` frames ahead."""
+        """Push the newest frame; return the estimate ``lag`` frames ahead.
+
+        Parameters
+        ----------
+        frame : ndarray
+            One frame.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``frame``.
+        """
         ...
 
     def reset(self) -> None:
@@ -60,23 +90,53 @@ class Predictor(Protocol):
         ...
 
     def transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        """Discrete filter from measurement to prediction on one mode."""
+        """Discrete filter from measurement to prediction on one mode.
+
+        Parameters
+        ----------
+        mode : (k, l) or int
+            A Fourier mode of the screen, or a column index for Modes.
+
+        Returns
+        -------
+        control.TransferFunction
+        """
         ...
 
 
 class BasePredictor:
-    """Common machinery for predictors; subclasses implement the numerical parts.
+    """Template of the package's predictors.
 
-    Subclasses call :meth:`_fit_metadata` in ``fit`` and :meth:`_check_predict_data`
-    in ``predict``.
+    Subclasses store their keyword hyperparameters in ``__init__`` (nothing else) and
+    implement the hooks:
+
+    - ``_check_params()``: validate the hyperparameters (default: nothing to check);
+    - ``_fit(data)``: learn; set fitted attributes (names ending in ``_``);
+    - ``_predict(data)``: the causal predictions, shaped like ``data.array``;
+    - ``_step(frame)`` and ``_reset()``: the online filter;
+    - ``_transfer_function(mode)``: the filter of one mode of :attr:`mode_grid_`'s model
+      grid (or one column of Modes data), a discrete ``control.TransferFunction``;
+    - ``_state_space(mode)``, optional: the same filter as a ``control.StateSpace`` when
+      the predictor has an exact realisation (analysis then prefers it).
+
+    :meth:`fit` records the data layout (``kind_``, ``frame_shape_``, ``dt_``, and for
+    Screens ``diameter_``, ``pupil_`` and :attr:`mode_grid_`, the screen grid unless
+    ``_fit`` sets another); :meth:`predict`, :meth:`step` and :meth:`transfer_function`
+    check their input against it before calling the hooks.
+
+    Parameters
+    ----------
+    lag : int, optional
+        Frames between the newest measurement and the corrected frame (default 2).
     """
 
     lag: int
+    mode_grid_: ModeGrid | None
 
     def __init__(self, *, lag: int = 2) -> None:
         self.lag = lag
 
-    # -- scikit-learn style parameter handling -------------------------------------
+    # -- scikit-learn style parameters ---------------------------------------------------
     @classmethod
     def _param_names(cls) -> list[str]:
         signature = inspect.signature(cls.__init__)
@@ -94,7 +154,160 @@ class BasePredictor:
         params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({params})"
 
-    # -- fitted-state bookkeeping ------------------------------------------------------
+    # -- the template ----------------------------------------------------------------------
+    def fit(self, data: DataSet) -> Self:
+        """Learn from training data.
+
+        Parameters
+        ----------
+        data : Screens or Modes
+            Training data.
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            For data that is neither Screens nor Modes, or bad hyperparameters.
+        """
+        self.__dict__.pop("fitted_", None)
+        self._fit_metadata(data)
+        self._check_params()
+        self._fit(data)
+        self.fitted_ = True
+        self.reset()
+        return self
+
+    def predict(self, data: DataSet) -> np.ndarray:
+        """Causal predictions: ``out[t]`` from frames ``<= t - lag``, NaN before.
+
+        Parameters
+        ----------
+        data : Screens or Modes
+            Test data of the training data's kind, frame shape and frame time.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``data.array``.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        ValueError
+            For data that does not match the training data.
+        """
+        self._check_predict_data(data)
+        return self._predict(data)
+
+    def step(self, frame: np.ndarray) -> np.ndarray:
+        """Push the newest frame; return the estimate of the frame ``lag`` steps later.
+
+        Parameters
+        ----------
+        frame : ndarray
+            One screen ``(n, n)`` in nm, or one row of mode values ``(n_modes,)``.
+
+        Returns
+        -------
+        ndarray
+            Shaped like ``frame``.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        ValueError
+            For a frame of another shape or with non-finite values.
+        """
+        return self._step(self._check_frame(frame))
+
+    def reset(self) -> None:
+        """Restart the online filter of :meth:`step` from its initial state."""
+        if getattr(self, "fitted_", False):
+            self._reset()
+
+    def transfer_function(
+        self, mode: ModeLike, *, grid: GridName = "screen"
+    ) -> control.TransferFunction:
+        """The discrete filter from measurement to prediction on one mode.
+
+        Complex filters (Fourier modes) come in python-control's real 2x2 form
+        ``[[Re H, -Im H], [Im H, Re H]]`` acting on ``(Re c, Im c)``, which
+        :func:`lqgfourier.rejection` and the other analysis functions accept.
+
+        Parameters
+        ----------
+        mode : (k, l) or int
+            A Fourier mode of the screen (``grid="screen"``, default) or of the model's
+            grid (``grid="model"``, see :attr:`mode_grid_`); a column index for Modes.
+        grid : {"screen", "model"}, optional
+            The grid that ``mode`` names.
+
+        Returns
+        -------
+        control.TransferFunction
+            Discrete with the training ``dt``.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        ValueError
+            For a mode outside the grid.
+        """
+        return self._transfer_function(self._model_mode(mode, grid))
+
+    def filter_system(
+        self, mode: ModeLike, *, grid: GridName = "screen"
+    ) -> control.TransferFunction | control.StateSpace:
+        """One mode's filter in the most accurate form the predictor has.
+
+        A ``control.StateSpace`` for predictors with an exact realisation (PFC), else
+        :meth:`transfer_function`. The analysis functions evaluate this.
+
+        Parameters
+        ----------
+        mode : (k, l) or int
+            As for :meth:`transfer_function`.
+        grid : {"screen", "model"}, optional
+            As for :meth:`transfer_function`.
+
+        Returns
+        -------
+        control.StateSpace or control.TransferFunction
+        """
+        model_mode = self._model_mode(mode, grid)
+        system = self._state_space(model_mode)
+        return self._transfer_function(model_mode) if system is None else system
+
+    # -- hooks -----------------------------------------------------------------------------
+    def _check_params(self) -> None:
+        """Validate the hyperparameters (default: nothing beyond ``lag``)."""
+
+    def _fit(self, data: DataSet) -> None:
+        raise NotImplementedError
+
+    def _predict(self, data: DataSet) -> np.ndarray:
+        raise NotImplementedError
+
+    def _step(self, frame: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _reset(self) -> None:
+        """Reset the online state (default: there is none)."""
+
+    def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
+        raise NotImplementedError
+
+    def _state_space(self, mode: ModeLike) -> control.StateSpace | None:
+        """An exact state-space realisation of the mode's filter, or None (default)."""
+        return None
+
+    # -- checks ----------------------------------------------------------------------------
     def _validated_lag(self) -> int:
         return check_int(self.lag, "lag", minimum=1)
 
@@ -110,12 +323,14 @@ class BasePredictor:
         self.kind_ = "screens" if isinstance(data, Screens) else "modes"
         self.frame_shape_ = data.frame_shape
         self.dt_ = data.dt
+        self.mode_grid_ = None
         if isinstance(data, Screens):
             self.diameter_ = data.diameter
             self.pupil_ = data.pupil
+            self.mode_grid_ = ModeGrid.identity(data.n, data.diameter)
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "dt_"):
+        if not getattr(self, "fitted_", False):
             raise NotFittedError(
                 f"this {type(self).__name__} is not fitted yet; call fit(train) first"
             )
@@ -151,8 +366,8 @@ class BasePredictor:
             raise ValueError("frame contains NaN or infinite values")
         return frame
 
-    def _check_mode(self, mode: ModeLike) -> ModeLike:
-        """Validate a mode against the fitted data kind."""
+    def _model_mode(self, mode: ModeLike, grid: GridName) -> ModeLike:
+        """Validate ``mode``; return it as a mode of the model grid (or a column index)."""
         self._check_fitted()
         if self.kind_ == "modes":
             if isinstance(mode, tuple):
@@ -161,12 +376,8 @@ class BasePredictor:
             if index >= self.frame_shape_[0]:
                 raise ValueError(f"mode={index} is out of range for {self.frame_shape_[0]} modes")
             return index
-        if not (isinstance(mode, tuple) and len(mode) == 2):
-            raise ValueError(f"mode must be a Fourier mode (k, l) for Screens data, got {mode!r}")
-        from ..transforms.fourier import fft_position
-
-        fft_position(mode[0], mode[1], self.frame_shape_[0])
-        return (int(mode[0]), int(mode[1]))
+        assert self.mode_grid_ is not None  # set for every Screens fit
+        return self.mode_grid_.to_model(mode, grid=grid)
 
     def _nan_output(self, data: DataSet) -> np.ndarray:
         """An all-NaN prediction array shaped like ``data.array``."""
@@ -174,5 +385,16 @@ class BasePredictor:
         return np.full(data.array.shape, np.nan, dtype=dtype)
 
     def fit_predict(self, train: DataSet, test: DataSet) -> np.ndarray:
-        """``fit(train)`` then ``predict(test)``."""
-        return self.fit(train).predict(test)  # type: ignore[attr-defined]
+        """``fit(train)`` then ``predict(test)``.
+
+        Parameters
+        ----------
+        train, test : Screens or Modes
+            Training and test data.
+
+        Returns
+        -------
+        ndarray
+            ``predict(test)``.
+        """
+        return self.fit(train).predict(test)

@@ -12,18 +12,19 @@ learnt from training data by regularised least squares (the reference study
 EOF regresses every pupil pixel on all pupil pixels of the history; the *local* EOF
 (``local_radius=r``) regresses each pixel on the pixels within ``r`` of it only, the
 spatially localised filter of [GuyonMales2017]_: far fewer parameters, so it learns from
-far fewer frames. The numerical core is :mod:`lqgfourier.regression`.
+far fewer frames. The numerical core is :mod:`lqgfourier.eof`.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal, Self
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ..core.data import DataSet, Screens
 from ..core.validation import check_int, check_positive
-from ..eof.cvxpy_form import CvxpyRidge
+from ..eof.cvxpy_form import CvxpyRidge, solve_local_cvxpy
+from ..eof.filter import compile_filter, fir_blocks, fir_transfer_function, mode_fir
 from ..eof.geometry import neighbor_indices, square_tiles
 from ..eof.normal_equations import history_normal_equations, local_normal_equations
 from ..eof.products import DEFAULT_CHUNK
@@ -32,7 +33,6 @@ from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
     import control
-    import scipy.sparse
 
 __all__ = ["EOF"]
 
@@ -44,26 +44,6 @@ _CVXPY_MAX_VARIABLES = 200_000
 
 # frequency_response_matrix refuses to allocate more complex values than this (1.6 GB).
 _MAX_RESPONSE_ELEMENTS = 100_000_000
-
-
-def _is_self_conjugate(k: int, l: int, n: int) -> bool:
-    return (2 * k) % n == 0 and (2 * l) % n == 0
-
-
-def _fir_transfer_function(h: np.ndarray, dt: float, *, real: bool) -> control.TransferFunction:
-    """``H(z) = sum_j h[j] z**-j`` as a python-control model.
-
-    python-control refuses complex coefficients, so a complex FIR is returned in the
-    exact real 2x2 form acting on ``(Re c, Im c)``.
-    """
-    import control
-
-    den = [1.0] + [0.0] * (len(h) - 1)
-    if real:
-        return control.tf(list(np.real(h)), den, dt)
-    re, im = list(np.real(h)), list(np.imag(h))
-    neg = [-v for v in im]
-    return control.tf([[re, neg], [im, re]], [[den, den], [den, den]], dt)
 
 
 class EOF(BasePredictor):
@@ -79,7 +59,7 @@ class EOF(BasePredictor):
     The default solver streams ``D D^T`` and ``P D^T`` over chunks of frames without ever
     building ``D`` (a 90 000-frame ``.npy`` memmap works), in float64 whatever the
     frames' dtype (float32 normal equations lose the information of nearly collinear
-    frames), and solves by Cholesky (:func:`lqgfourier.regression.solve_ridge`).
+    frames), and solves by Cholesky (:func:`lqgfourier.eof.solve_ridge`).
 
     Parameters
     ----------
@@ -105,7 +85,7 @@ class EOF(BasePredictor):
     solver : {"cholesky", "cvxpy"}, optional
         ``"cholesky"`` (default): closed form. ``"cvxpy"``: the same problem as a
         DPP-compliant cvxpy problem in Gram-matrix form
-        (:class:`lqgfourier.regression.CvxpyRidge`), which accepts ``l1`` and
+        (:class:`lqgfourier.eof.CvxpyRidge`), which accepts ``l1`` and
         ``max_gain``; refitting with another ``alpha`` on the same data reuses the
         compiled problem. It suits small modal problems and local filters (one compiled
         problem re-solved per pixel), not the full-size global screen problem (refused
@@ -240,39 +220,12 @@ class EOF(BasePredictor):
         out["dtype"] = dtype
         return out
 
+    def _check_params(self) -> None:
+        self._validated()
+
     # -- fitting ---------------------------------------------------------------------------
-    def fit(self, data: DataSet) -> Self:
-        """Learn the filter from training data.
-
-        Parameters
-        ----------
-        data : Screens or Modes
-            Training frames (a memmap-backed Screens is streamed, never loaded whole).
-
-        Returns
-        -------
-        self
-
-        Raises
-        ------
-        ValueError
-            For bad hyperparameters, too few frames (``lag + n_history`` at least, and
-            with ``alpha = 0`` at least one sample per feature), a ``local_radius`` on
-            Modes, or normal equations that are singular or non-finite (the message
-            names ``alpha``).
-        """
+    def _fit(self, data: DataSet) -> None:
         params = self._validated()
-        self._fit_metadata(data)
-        try:
-            self._fit(data, params)
-        except Exception:
-            # A failed fit must not leave a half-fitted predictor behind.
-            for name in ("dt_", "coef_", "neighbors_", "alpha_"):
-                self.__dict__.pop(name, None)
-            raise
-        return self
-
-    def _fit(self, data: DataSet, params: dict[str, Any]) -> None:
         frames = data.array
         mask = data.pupil if isinstance(data, Screens) else None
         complex_data = np.iscomplexobj(frames)
@@ -303,7 +256,6 @@ class EOF(BasePredictor):
         self.n_history_ = params["n_history"]
         self._lag = params["lag"]  # predict uses the lag the filter was fitted for
         self._compile()
-        self.reset()
 
     def _fit_global(self, frames: Any, mask: np.ndarray | None, params: dict[str, Any]) -> None:
         ne = history_normal_equations(
@@ -367,7 +319,19 @@ class EOF(BasePredictor):
                 n_samples=ne.n_samples,
             )
         else:
-            coef, alpha_abs = self._fit_local_cvxpy(ne.gram, ne.cross, valid, ne.n_samples, params)
+            alpha_abs = regularisation(ne.gram, params["alpha"], self.alpha_scale, valid=valid)
+            l1_abs = regularisation(ne.gram, params["l1"], self.alpha_scale, valid=valid)
+            if (
+                params["alpha"] == 0
+                and params["l1"] == 0
+                and ne.n_samples < int(valid.sum(1).max())
+            ):
+                raise ValueError(
+                    f"alpha=0 needs at least as many training samples as features, got "
+                    f"{ne.n_samples}; pass more training frames or alpha > 0"
+                )
+            problem = self._cvxpy_problem(1, ne.cross.shape[1], params, data_parameters=True)
+            coef = solve_local_cvxpy(problem, ne.gram, ne.cross, valid, alpha_abs, l1_abs)
         p, a = neighbors.shape
         self.coef_ = coef.reshape(p, params["n_history"], a)
         self.neighbors_ = neighbors
@@ -399,82 +363,31 @@ class EOF(BasePredictor):
             self._cvxpy_cache = (key, problem)
         return self._cvxpy_cache[1]
 
-    def _fit_local_cvxpy(
-        self,
-        gram: np.ndarray,
-        cross: np.ndarray,
-        valid: np.ndarray,
-        n_samples: int,
-        params: dict[str, Any],
-    ) -> tuple[np.ndarray, np.ndarray]:
-        p, k = cross.shape
-        alpha_abs = regularisation(gram, params["alpha"], self.alpha_scale, valid=valid)
-        l1_abs = regularisation(gram, params["l1"], self.alpha_scale, valid=valid)
-        if params["alpha"] == 0 and params["l1"] == 0 and n_samples < int(valid.sum(1).max()):
-            raise ValueError(
-                f"alpha=0 needs at least as many training samples as features, got "
-                f"{n_samples}; pass more training frames or alpha > 0"
-            )
-        problem = self._cvxpy_problem(1, k, params, data_parameters=True)
-        coef = np.zeros((p, k))
-        for q in range(p):  # fit time only: one compiled problem, re-solved per pixel
-            g = gram[q].copy()
-            missing = ~valid[q]
-            # A missing neighbour is a decoupled unit diagonal with no data: weight 0.
-            g[missing, missing] = np.trace(g) / max(1, int(valid[q].sum()))
-            coef[q] = problem.solve(
-                g, cross[q][None, :], alpha=float(alpha_abs[q]), l1=float(l1_abs[q])
-            )[0]
-        coef[~valid] = 0.0
-        return coef, alpha_abs
-
     # -- applying the filter ---------------------------------------------------------------
     def _compile(self) -> None:
-        """Precompute the filter in the form predict/step use, in the compute dtype.
-
-        Both forms act on the stacked history ``h = [x(t), ..., x(t - n + 1)]``: the
-        dense ``F`` (global) or a CSR matrix of the same shape (local), so that one
-        product per chunk of frames does the whole filter. Called again by predict and
-        step when ``dtype`` was changed after fitting.
-        """
-        import scipy.sparse
-
+        # The filter in the compute dtype; again after a change of ``dtype`` (no refit).
         dtype = self._validated()["dtype"]
         self._compiled_for = dtype
-        n, p = self.n_history_, self.n_features_
-        complex_coef = np.iscomplexobj(self.coef_)
-        cdtype = np.result_type(dtype, np.complex64) if complex_coef else dtype
+        cdtype = np.result_type(dtype, np.complex64) if np.iscomplexobj(self.coef_) else dtype
         self._dtype = np.dtype(cdtype)
-        if self.neighbors_ is None:
-            self._dense: np.ndarray | None = np.ascontiguousarray(self.coef_, dtype=cdtype)
-            self._sparse: scipy.sparse.csr_array | None = None
-        else:
-            self._dense = None
-            neighbors = self.neighbors_
-            valid = np.broadcast_to((neighbors >= 0)[:, None, :], self.coef_.shape)
-            rows = np.broadcast_to(np.arange(p)[:, None, None], self.coef_.shape)[valid]
-            cols = (neighbors[:, None, :] + p * np.arange(n)[None, :, None])[valid]
-            self._sparse = scipy.sparse.csr_array(
-                (self.coef_[valid].astype(cdtype), (rows, cols)), shape=(p, n * p)
-            )
+        self._filter = compile_filter(self.coef_, self.neighbors_, self.n_history_, cdtype)
 
     def _ensure_compiled(self) -> None:
-        self._check_fitted()
         if np.dtype(self.dtype) != self._compiled_for:
             self._compile()
             self.reset()
 
     def _apply(self, history: np.ndarray, m: int) -> np.ndarray:
-        """Predictions from ``history`` frames ``(m + n - 1, p)``: ``(m, p)``.
+        """Predictions ``(m, p)`` from ``history`` frames ``(m + n - 1, p)``.
 
         Row ``i`` uses history rows ``i + n - 1 - j`` for ``j = 0 .. n - 1``.
         """
         n = self.n_history_
-        if self._dense is not None:
+        if self.neighbors_ is None:
             stacked = np.concatenate([history[n - 1 - j : n - 1 - j + m] for j in range(n)], 1)
-            return stacked @ self._dense.T
+            return stacked @ self._filter.T
         stacked = np.concatenate([history[n - 1 - j : n - 1 - j + m].T for j in range(n)], 0)
-        return (self._sparse @ stacked).T
+        return (self._filter @ stacked).T
 
     def _features(self, array: np.ndarray) -> np.ndarray:
         """Features ``(m, p)`` of frames ``array`` in the compute dtype."""
@@ -483,21 +396,8 @@ class EOF(BasePredictor):
             block = block[:, self.pupil_]
         return block.astype(self._dtype, copy=False)
 
-    def predict(self, data: DataSet) -> np.ndarray:
-        """Causal prediction of every frame from the frames ``lag`` and more before it.
-
-        Parameters
-        ----------
-        data : Screens or Modes
-            Test data, shaped like the training data.
-
-        Returns
-        -------
-        ndarray
-            Shaped like ``data.array`` (float64; complex128 for complex modes). NaN for
-            the first ``lag + n_history - 1`` frames; 0 outside the pupil.
-        """
-        self._check_predict_data(data)
+    def _predict(self, data: DataSet) -> np.ndarray:
+        # NaN for the first lag + n_history - 1 frames; 0 outside the pupil.
         self._ensure_compiled()
         out = self._nan_output(data)
         n, lag = self.n_history_, self._lag
@@ -519,13 +419,8 @@ class EOF(BasePredictor):
                 out[c0 + lag : c1 + lag] = prediction
         return out
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        """Push the newest frame; return the estimate of the frame ``lag`` steps later.
-
-        Returns a NaN frame until ``n_history`` frames have been pushed. After that the
-        output equals ``predict`` on the same sequence (to rounding).
-        """
-        frame = self._check_frame(frame)
+    def _step(self, frame: np.ndarray) -> np.ndarray:
+        # NaN until n_history frames have been pushed; then what predict gives.
         self._ensure_compiled()
         x = frame[self.pupil_] if self.kind_ == "screens" else frame
         # The buffer is the stacked history [x(t), x(t-1), ...]: shift by one frame.
@@ -536,17 +431,14 @@ class EOF(BasePredictor):
         dtype = np.result_type(frame.dtype, self._dtype, np.float64)
         if self._n_pushed < self.n_history_:
             return np.full(self.frame_shape_, np.nan, dtype=dtype)
-        filt = self._dense if self._dense is not None else self._sparse
-        y = filt @ buffer
+        y = self._filter @ buffer
         if self.kind_ == "screens":
             out = np.zeros(self.frame_shape_, dtype=dtype)
             out[self.pupil_] = y
             return out
         return y.astype(dtype)
 
-    def reset(self) -> None:
-        """Forget the frames pushed by :meth:`step`."""
-        self._check_fitted()
+    def _reset(self) -> None:
         self._buffer = np.zeros(self.n_history_ * self.n_features_, dtype=self._dtype)
         self._n_pushed = 0
 
@@ -556,85 +448,52 @@ class EOF(BasePredictor):
 
         ``prediction(t + lag) = sum_j F_j x(t - j)`` over the features (pupil pixels in C
         order, or modes). For a local EOF the blocks are mostly zero.
+
+        Returns
+        -------
+        ndarray, shape (n_history, p, p)
         """
         self._check_fitted()
-        n, p = self.n_history_, self.n_features_
-        if self.neighbors_ is None:
-            return self.coef_.reshape(p, n, p).transpose(1, 0, 2).copy()
-        out = np.zeros((n, p, p), dtype=self.coef_.dtype)
-        valid = self.neighbors_ >= 0
-        rows = np.broadcast_to(np.arange(p)[:, None], self.neighbors_.shape)[valid]
-        for j in range(n):
-            out[j, rows, self.neighbors_[valid]] = self.coef_[:, j, :][valid]
-        return out
-
-    def _mode_vector(self, k: int, l: int) -> np.ndarray:
-        """Fourier mode ``exp(+2 pi i (k x + l y) / n)`` on the pupil pixels."""
-        n = self.frame_shape_[0]
-        y, x = np.nonzero(self.pupil_)
-        return np.exp(2j * np.pi * (k * x + l * y) / n)
+        return fir_blocks(self.coef_, self.neighbors_, self.n_history_)
 
     def mode_coefficients(self, mode: ModeLike) -> np.ndarray:
-        r"""The per-mode FIR coefficients ``h_j`` of ``H(z) = sum_j h_j z^-j``.
+        """The per-mode FIR coefficients ``h_j`` of ``H(z) = sum_j h_j z^-j``.
 
-        For Modes: ``h_j = F_j[m, m]``, the diagonal entry (exact for one mode; cross
-        couplings between modes are left out). For Screens: the projection of the MIMO
-        filter on the Fourier mode ``(k, l)`` with the numpy FFT sign of
-        :mod:`lqgfourier.fourier`,
+        For Modes, the diagonal entry ``F_j[m, m]`` (cross couplings left out); for
+        Screens, the projection of the filter on the screen's Fourier mode ``(k, l)``
+        (:func:`lqgfourier.eof.filter.mode_fir`, an approximation at the pupil edge).
 
-        .. math:: h_j = \frac{e^H F_j e}{e^H e}, \qquad
-                  e(x, y) = e^{+2\pi i (k x + l y)/N} \text{ on the pupil},
-
-        i.e. the coefficient ``c_{k,l}`` of the prediction when the history holds the
-        pure mode ``e``. It is an approximation: ``F`` is not diagonal in the Fourier
-        basis (the pupil edge, finite support of a local filter, spatial
-        non-stationarity), so ``e`` also leaks into other modes, which this ignores.
+        Parameters
+        ----------
+        mode : (k, l) or int
+            A Fourier mode of the screen, or a column index for Modes.
 
         Returns
         -------
         ndarray, shape (n_history,)
             Complex for Screens (real for self-conjugate modes) and complex modes.
         """
-        checked = self._check_mode(mode)
-        n, p = self.n_history_, self.n_features_
+        checked = self._model_mode(mode, "screen")
         if isinstance(checked, int):
             return self.fir_coefficients()[:, checked, checked]
-        k, l = checked
-        e = self._mode_vector(k, l)
-        norm = float(np.vdot(e, e).real)
-        h = np.empty(n, dtype=np.complex128)
-        for j in range(n):
-            if self.neighbors_ is None:
-                fe = self.coef_[:, j * p : (j + 1) * p] @ e
-            else:
-                valid = self.neighbors_ >= 0
-                gathered = np.where(valid, e[np.where(valid, self.neighbors_, 0)], 0.0)
-                fe = np.sum(self.coef_[:, j, :] * gathered, axis=1)
-            h[j] = np.vdot(e, fe) / norm
-        if _is_self_conjugate(k, l, self.frame_shape_[0]):
-            return h.real.copy()
-        return h
+        return mode_fir(self.coef_, self.neighbors_, self.n_history_, self.pupil_, checked)
 
-    def transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        """Discrete FIR filter ``H(z) = sum_j h_j z^-j`` from measurement to prediction.
-
-        ``h_j`` from :meth:`mode_coefficients` (exact diagonal entry for Modes; Fourier
-        projection for Screens, an approximation documented there), with the training
-        ``dt``. python-control takes real coefficients only: a real ``h`` (Modes of real
-        data, self-conjugate Fourier modes) gives a SISO model; a complex ``h`` gives
-        its exact real 2x2 form ``[[Re H, -Im H], [Im H, Re H]]`` acting on
-        ``(Re c, Im c)``, with ``H(z) = M[0, 0] + i M[1, 0]``. :meth:`frequency_response`
-        returns the complex response directly.
-        """
-        h = self.mode_coefficients(mode)
-        return _fir_transfer_function(h, self.dt_, real=not np.iscomplexobj(h))
+    def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
+        return fir_transfer_function(self.mode_coefficients(mode), self.dt_)
 
     def frequency_response(self, freqs_hz: np.ndarray, *, mode: ModeLike) -> np.ndarray:
-        """Complex ``H(exp(2 pi i f dt))`` of one mode at frequencies ``freqs_hz`` (Hz).
+        """Complex ``H(exp(2 pi i f dt))`` of one mode.
+
+        Parameters
+        ----------
+        freqs_hz : array_like
+            Frequencies in Hz.
+        mode : (k, l) or int
+            As for :meth:`mode_coefficients`.
 
         Returns
         -------
-        ndarray, shape like ``freqs_hz``, complex
+        ndarray, complex, shaped like ``freqs_hz``
         """
         h = self.mode_coefficients(mode)
         freqs = np.asarray(freqs_hz, dtype=float)
@@ -652,8 +511,7 @@ class EOF(BasePredictor):
         Returns
         -------
         ndarray, shape (n_freq, p, p), complex
-            From the features (pupil pixels in C order, or modes) of the history to
-            those of the prediction.
+            From the features of the history to those of the prediction.
 
         Raises
         ------
@@ -674,7 +532,17 @@ class EOF(BasePredictor):
         return np.einsum("fj,jab->fab", phase, blocks)
 
     def transfer_function_matrix(self) -> control.TransferFunction:
-        """The MIMO filter as one python-control model (real Modes with few modes)."""
+        """The MIMO filter as one python-control model (real Modes, at most 16 modes).
+
+        Returns
+        -------
+        control.TransferFunction
+
+        Raises
+        ------
+        ValueError
+            For Screens, complex filters or more than 16 modes.
+        """
         self._check_fitted()
         if self.kind_ != "modes" or np.iscomplexobj(self.coef_) or self.n_features_ > 16:
             raise ValueError(

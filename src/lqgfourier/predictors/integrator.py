@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Self
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -53,53 +53,21 @@ class Integrator(BasePredictor):
     def __init__(self, *, lag: int = 2) -> None:
         self.lag = lag
 
-    def fit(self, data: DataSet) -> Self:
-        """Record the data layout and frame time; the quasi-integrator has nothing to learn.
+    def _fit(self, data: DataSet) -> None:
+        """The quasi-integrator has nothing to learn."""
 
-        Parameters
-        ----------
-        data : Screens or Modes
-            Training data.
-
-        Returns
-        -------
-        self
-        """
-        self._fit_metadata(data)
-        self.reset()
-        return self
-
-    def predict(self, data: DataSet) -> np.ndarray:
-        """Causal prediction ``data[t - lag]``, NaN for the first ``lag`` frames.
-
-        Parameters
-        ----------
-        data : Screens or Modes
-            Test data, shaped like the training data.
-
-        Returns
-        -------
-        ndarray
-            Shaped like ``data.array`` (float64, or complex128 for complex modes).
-        """
-        self._check_predict_data(data)
+    def _predict(self, data: DataSet) -> np.ndarray:
         out = self._nan_output(data)
         lag = self._validated_lag()
         if data.n_frames > lag:
             out[lag:] = data.array[:-lag]
         return out
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        """Return the estimate of the frame ``lag`` steps after ``frame``: ``frame`` itself."""
-        frame = self._check_frame(frame)
+    def _step(self, frame: np.ndarray) -> np.ndarray:
+        # The estimate lag frames ahead is the newest frame itself.
         return np.array(frame, dtype=np.result_type(frame.dtype, np.float64))
 
-    def reset(self) -> None:
-        """The quasi-integrator keeps no online state."""
-
-    def transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        """``H(z) = 1`` on every mode, discrete with the training ``dt``."""
+    def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
         import control
 
-        self._check_mode(mode)
         return control.tf([1.0], [1.0], self.dt_)

@@ -17,7 +17,7 @@ any other predictor.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Self
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
@@ -124,7 +124,7 @@ class LeakyIntegrator(BasePredictor):
     [nan, 1.0, 1.0, 1.0, 1.0, 1.0]
     """
 
-    _history: np.ndarray | None
+    _history: np.ndarray | None = None
 
     def __init__(
         self, *, gain: float = 0.5, leak: float = 0.0, lag: int = 2, warm_start: bool = True
@@ -134,47 +134,18 @@ class LeakyIntegrator(BasePredictor):
         self.lag = lag
         self.warm_start = warm_start
 
-    def _validated(self) -> tuple[float, float, int]:
-        gain = check_positive(self.gain, "gain")
+    def _check_params(self) -> None:
+        check_positive(self.gain, "gain")
         leak = check_positive(self.leak, "leak", allow_zero=True)
         if leak > 1.0:
             raise ValueError(f"leak must lie in [0, 1], got {leak}; 0 is a pure integrator")
-        return gain, leak, self._validated_lag()
 
-    def fit(self, data: DataSet) -> Self:
-        """Record the data layout and frame time; the integrator has nothing to learn.
+    def _fit(self, data: DataSet) -> None:
+        self.b_, self.a_ = leaky_integrator_coefficients(
+            float(self.gain), float(self.leak), self._validated_lag()
+        )
 
-        Parameters
-        ----------
-        data : Screens or Modes
-            Training data.
-
-        Returns
-        -------
-        self
-        """
-        gain, leak, lag = self._validated()
-        self._fit_metadata(data)
-        self.b_, self.a_ = leaky_integrator_coefficients(gain, leak, lag)
-        self.reset()
-        return self
-
-    def predict(self, data: DataSet) -> np.ndarray:
-        """Causal open-loop replay of the integrator loop, NaN for the first ``lag`` frames.
-
-        Parameters
-        ----------
-        data : Screens or Modes
-            Test data (pseudo-open-loop), shaped like the training data.
-
-        Returns
-        -------
-        ndarray
-            Shaped like ``data.array`` (float64, or complex128 for complex modes);
-            ``out[t]`` is the command computed from frames ``<= t - lag``, starting from
-            the steady state on frame 0 (``warm_start``) or from a zero command.
-        """
-        self._check_predict_data(data)
+    def _predict(self, data: DataSet) -> np.ndarray:
         out = self._nan_output(data)
         lag = self.lag
         if data.n_frames > lag:
@@ -188,13 +159,9 @@ class LeakyIntegrator(BasePredictor):
                 out[lag:] = lfilter(self.b_, self.a_, x, axis=0)
         return out
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        """Push the newest pseudo-open-loop frame; return the command for ``lag`` frames on.
-
-        ``u[t] = (1 - leak) u[t-1] + gain (frame - u[t-lag])``: the integrator acting on
-        the residual that the command issued ``lag`` frames ago leaves.
-        """
-        frame = self._check_frame(frame)
+    def _step(self, frame: np.ndarray) -> np.ndarray:
+        # u[t] = (1 - leak) u[t-1] + gain (frame - u[t-lag]): the integrator acting on the
+        # residual that the command issued lag frames ago leaves.
         dtype = np.result_type(frame.dtype, np.float64)
         if self._history is None:
             self._history = np.zeros((self.lag, *frame.shape), dtype=dtype)
@@ -209,13 +176,10 @@ class LeakyIntegrator(BasePredictor):
         history[0] = command
         return np.array(command, copy=True)
 
-    def reset(self) -> None:
-        """Zero the integrator's command history."""
+    def _reset(self) -> None:
         self._history = None
 
-    def transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        """``H(z) = g z**lag / (z**lag - (1 - leak) z**(lag-1) + g)``, the same on every mode."""
+    def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
         import control
 
-        self._check_mode(mode)
         return control.tf(self.b_, self.a_, self.dt_)

@@ -1,41 +1,8 @@
-r"""Predictive Fourier control: a steady-state Kalman predictor per spatial Fourier mode.
+"""Predictive Fourier control: a steady-state Kalman predictor per spatial Fourier mode.
 
-Pipeline of :meth:`PFC.fit` [Poyneer2007]_ [Fowler2022]_:
-
-1. **Modes.** Screens go through :class:`~lqgfourier.edge.EdgeTransform`: by default the
-   pupil is embedded in a 2x padded periodic grid and extended harmonically outside it,
-   so that frozen flow acts on the coefficients as the shift theorem says
-   (``edge="masked"`` is the plain masked FFT of the study). Real screens give
-   ``c[-k, -l] = conj(c[k, l])``, so only one mode of each conjugate pair is fitted;
-   its partner gets the conjugate model. :class:`~lqgfourier.Modes` data use each
-   column as its own mode (e.g. Keck tip/tilt, where vibrations are PSD peaks).
-2. **PSDs and peaks** (:mod:`lqgfourier.spectra`): a Welch PSD per mode, its peaks fitted
-   as AR(1) terms ``s2 / |1 - a exp(-i w)|^2`` plus the DC term; modes without a usable
-   peak keep the DC model only (counted in :attr:`PFC.fit_summary_`).
-3. **Wind layers** (:mod:`lqgfourier.wind`, Screens only, ``wind=True``): layer
-   velocities identified jointly from all modes' peaks; modes whose peak was not
-   resolved take their layer terms from those layers.
-4. **Layer-only model of the low-order modes** (``layer_cutoff``): below a spatial
-   frequency cutoff the PSD fits are replaced by one nearly undamped term per layer at
-   its exact frequency ``-(k vx + l vy) / D``, weighted by the layer's share of the
-   turbulence, without the DC term (:func:`lqgfourier.wind.layer_model_peaks`). The
-   low-order modes rotate smoothly under frozen flow, which the AR(1) fits and the DC
-   term model as rough processes: on them the filter of the PSD fits degenerates to the
-   integrator (and did worse than it on the lowest Maunakea modes). ``"auto"`` picks
-   the cutoff on the end of the training set.
-5. **Gains** (:mod:`lqgfourier.statespace`): per mode the reduced open-loop model
-   ``A = diag(alpha)``, ``C = 1``, ``Q = diag(sigma2)``, ``R = noise`` and its
-   steady-state Kalman gain from the DARE, solved for all modes at once.
-6. **Filtering** (:mod:`lqgfourier.kalman`): the steady-state filters of all modes run
-   together, one vectorised update per frame (in modal form for :meth:`PFC.predict`,
-   frames in small cached chunks); the prediction ``lag`` frames ahead is
-   ``sum_j alpha_j^lag x_j(t|t)``, and the inverse transform gives the predicted screen.
-
-Measured on ``simulate`` (48 x 48, seed 1, 10 000 training and 4000 test frames, lag 2,
-inner 7 m; ``python benchmarks/run.py --only pfc``): 0.042x the quasi-integrator on
-single-14, 0.054x on single-7 and 0.217x on maunakea with the defaults (0.145x, 0.268x and
-0.432x with the PSD fits on every mode, ``layer_cutoff=0``); 0.235x on single-14 with the
-plain masked FFT. The study's PFC: 0.50x, 0.51x and 0.53x.
+:class:`PFC` is the thin estimator over :func:`lqgfourier.pfc.fit_pfc` (the fitting
+pipeline) and :class:`lqgfourier.kalman.FilterBank` (the vectorised filters)
+[Poyneer2007]_ [Fowler2022]_.
 
 References
 ----------
@@ -47,34 +14,21 @@ References
 
 from __future__ import annotations
 
-import time
+import dataclasses
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, Self
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.data import DataSet, Modes, Screens, require_frames
+from ..core.data import DataSet, Modes, Screens
 from ..core.validation import check_int, check_positive
-from ..kalman.filter_bank import bank_from_gains
-from ..kalman.gains import steady_state_gains
 from ..kalman.transfer import mode_state_space, mode_transfer_function
-from ..pfc.assembly import _all_cells, _noise_gain, _padded_layers
-from ..pfc.cutoff import (
-    _CUTOFF_SCORED,
-    _CUTOFF_WARMUP,
-    LAYER_CUTOFFS,
-    _choose_cutoff,
-    _replace_rows,
-)
-from ..pfc.layer_model import _MIN_LAYER_SHARE, _add_missing_layers, _layer_model, _prune_to_layers
-from ..pfc.layer_terms import fill_unresolved
-from ..pfc.noise_floor import estimate_noise_var
-from ..pfc.peak_fitting import fit_peaks
-from ..pfc.peaks import Peak
-from ..pfc.psd import mode_psd
+from ..pfc.cutoff import LAYER_CUTOFFS
+from ..pfc.peaks import Peak, screen_peak_fit
+from ..pfc.pipeline import fit_pfc
 from ..pfc.summary import PFCFitSummary
-from ..pfc.wind import identify_layers
-from ..transforms.edge import EDGE_METHODS, EdgeTransform, edge_transform
+from ..transforms.edge import EDGE_METHODS
+from ..transforms.grid import GridName
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -82,16 +36,9 @@ if TYPE_CHECKING:
 
 __all__ = ["LAYER_CUTOFFS", "PFC", "PFCFitSummary"]
 
-
-# Frames per block when transforming training screens: bounds the temporaries.
-_FRAME_BLOCK = 512
-
-
 # Frames per chunk of predict(): the transform, filter and inverse of one chunk stay in
-# the L2 cache (measured faster than 512-frame chunks).
+# the L2 cache (faster than 512-frame chunks).
 _PREDICT_CHUNK = 32
-
-
 # Frames per block whose edge sources (a matrix product) predict() computes at once: large
 # products amortise OpenBLAS's thread stalls (see EdgeTransform.edge_sources).
 _SOURCE_BLOCK = 1024
@@ -103,7 +50,9 @@ class PFC(BasePredictor):
     Every mode's coefficient is modelled as a sum of complex AR(1) terms fitted to the
     peaks of its temporal PSD (one per frozen-flow layer, plus the DC term), and predicted
     ``lag`` frames ahead by the steady-state Kalman filter of that model
-    [Poyneer2007]_. The module docstring lists the stages.
+    [Poyneer2007]_; :func:`lqgfourier.pfc.fit_pfc` lists the stages. Modes are named in
+    the screen's own terms, ``(k, l)`` of its ``n x n`` grid, conjugate partners
+    included; the padded model grid of the edge handling is :attr:`mode_grid_`.
 
     Parameters
     ----------
@@ -113,128 +62,82 @@ class PFC(BasePredictor):
         Welch segment length in frames (study: 1024-2048); training needs at least this
         many frames.
     noise_var : float or "auto", optional
-        Measurement-noise variance of the Kalman filter. For Screens, nm^2 **per pixel**
-        (white noise on each pupil pixel; its variance on each mode follows from the
-        transform); for Modes, the data unit squared per mode. ``"auto"`` estimates it per
-        mode from the PSD floor (:func:`lqgfourier.spectra.estimate_noise_var`). Default 0,
-        the study's setting in simulation.
+        Measurement-noise variance of the Kalman filter: for Screens in nm^2 per pupil
+        pixel (white noise; its variance on each mode follows from the transform), for
+        Modes in the data unit squared per mode. ``"auto"`` estimates it per mode from
+        the PSD floor (:func:`lqgfourier.pfc.estimate_noise_var`). Default 0, the study's
+        setting in simulation.
     edge : {"harmonic", "biharmonic", "masked"}, optional
-        Pupil-edge handling for Screens (:mod:`lqgfourier.edge`); default ``"harmonic"``
-        (single-14, lag 2, inner 7 m, 10 000 training frames: PFC at 0.042x the
-        quasi-integrator with it, 0.235x on the plain masked FFT; 0.145x and 0.235x with
-        ``layer_cutoff=0``).
+        Pupil-edge handling for Screens (:mod:`lqgfourier.transforms.edge`); ``"masked"``
+        is the study's plain masked FFT.
     pad_factor : float, optional
         Side of the padded periodic grid over the screen side (default 2).
     wind : bool, optional
-        Identify wind layers from all modes and give the modes without a fitted peak the
-        layers' terms (Screens only; default True). These are the low-order modes whose
-        peak sits within the resolution of 0 Hz, and they carry most of the power.
+        Identify wind layers from all modes and give the modes without a fitted peak
+        (the low-order ones, whose peaks sit within the resolution of 0 Hz) the layers'
+        terms (Screens only; default True).
     fit_dc : bool, optional
         Fit the DC term to the PSD instead of the fixed ``a0 = 0.999``.
     dc_sigma2 : {"matched", "max"}, optional
         Driving noise of the DC term: matched to the PSD at 0 Hz (default), or the
-        study's ``max P``. With ``"max"`` the DC term's variance dwarfs the layers', the
-        filter gives it every innovation and PFC degenerates to the integrator (measured
-        1.003x on single-14 with the masked FFT, against 0.223x with ``"matched"``).
+        study's ``max P``, with which the DC term takes every innovation and PFC
+        degenerates to the integrator (see docs/theory.rst).
     max_peaks : int, optional
         At most this many fitted peaks per mode.
     prune : bool, optional
         Keep only the fitted peaks within ``prune_hz`` of an identified layer's frequency
-        (fewer states, faster replay; but the extra peaks are real structure of the data:
-        single-14 went from 0.144x to 0.274x with pruning). Default False.
+        (fewer states; the other peaks are real structure of the data). Default False.
     prune_hz : float, optional
         Tolerance of ``prune`` in Hz.
     layer_cutoff : float or "auto", optional
-        Modes whose spatial frequency lies below this fraction of the screen's Nyquist
-        frequency (``hypot(k, l) < layer_cutoff * P / 2`` on the ``P x P`` grid) are
-        modelled by the identified wind layers alone (Screens with ``wind=True``): one
-        nearly undamped term per layer at its exact frequency ``-(k vx + l vy) / D``, its
-        innovation from the layer's share of the turbulence
-        (:func:`lqgfourier.wind.layer_shares`) and its fitted ``|a|``, no DC term
-        (:func:`lqgfourier.wind.layer_model_peaks`); their PSD fits stay in
-        :attr:`peak_fit_`. 0 keeps the PSD fits on every mode. ``"auto"`` (default)
-        compares the cutoffs of :data:`LAYER_CUTOFFS` (0 to 2/3) on the last 2000
-        training frames, by the pupil RMS of the residual, and keeps the best if it beats
-        0 by more than 2 % (:attr:`layer_cutoff_`).
-
-        Measured (48 x 48, seed 1, 10 000 training and 4000 test frames, lag 2, inner
-        7 m; PFC / quasi-integrator RMS at cutoffs 0, 1/3, 1/2, 2/3): single-14 0.145,
-        0.046, 0.042, 0.040 ("auto": 1/2); maunakea 0.432, 0.234, 0.222, 0.217 ("auto":
-        2/3); maunakea seed 0 (2000 test frames) 0.421 at 0, 0.256 with "auto" (1/2). A
-        cutoff of 1 (every mode but the grid's corners) did worse on the single layers
-        (0.15). The layer-only model is only as good as the identified velocities and
-        shares. On maunakea at 16 x 16 over 8/3 m (4000 training frames; 3 of the 7
-        layers got a share) 2/3 did worse than 0 (0.70 against 0.63) and "auto" chose
-        1/6 (0.57). On a 16 x 16 two-layer frozen flow (2400 training, 3600 test frames)
-        "auto" took PFC from 0.59x to 0.39x with ``nperseg=512``; with ``nperseg=256``
-        (velocities off by up to 0.65 m/s, the weaker layer's share lost) cutoffs 1/6
-        and 2/3 replayed worse than 0 (0.66 and 0.80 against 0.61), hence the margin.
-        The nearly undamped terms need ~100 frames to settle from the filter's zero
-        start (maunakea, frames 2-50: 0.86x-1.7x, worse than the PSD fits' 0.70x-1.3x;
-        0.17x-0.28x after frame 100), which weighs on short test sets.
+        Modes below this fraction of the model grid's Nyquist frequency are modelled by
+        the identified wind layers alone (:mod:`lqgfourier.pfc.cutoff`); 0 keeps the PSD
+        fits everywhere (the study). ``"auto"`` (default) compares the cutoffs of
+        :data:`LAYER_CUTOFFS` on the end of the training set and keeps the best only if
+        it beats 0 by more than 2 %.
     layer_radius : float, optional
-        ``|alpha|`` of the layer-only terms, in (0, 1) (default ``1 - 1e-5``). Measured on
-        maunakea (as above, an earlier weighting by the vote's layer shares): at cutoff
-        2/3, ``1 - 1e-3`` gave 0.329x, ``1 - 1e-4`` 0.251x, ``1 - 1e-5`` 0.243x; at 1/3,
-        ``1 - 1e-5`` 0.2505x and ``1 - 1e-6`` 0.2498x.
+        ``|alpha|`` of the layer-only terms, in (0, 1) (default ``1 - 1e-5``).
     precision : {"single", "double"}, optional
-        Arithmetic of the screen transforms and of the batched filter in
-        :meth:`predict` and :meth:`step`: ``"single"`` (default) halves their cost;
-        models, gains and Modes data are always double precision. In single precision
-        :meth:`step` and :meth:`predict` agree only to float32 rounding (measured 6e-7
-        of the predictions' peak with the harmonic extension, 6e-5 with the
-        biharmonic one): :meth:`predict` computes the edge sources of a block of frames
-        with one float32 matrix product, :meth:`step` with one matrix-vector product per
-        frame, and the two sum the pupil pixels in different orders (given the same
-        sources, the FFTs and the filter recursion of the two paths are bit-identical;
-        the masked FFT has no edge sources and agrees exactly). With ``"double"`` they
-        agree to ~1e-15 (harmonic) and ~2e-13 (biharmonic) relative, and the closed-loop
-        replay at unit DM gain reproduces the open-loop replay to 1e-9
-        (tests/test_closed_loop.py).
+        Arithmetic of the screen transforms and of the filters in :meth:`predict` and
+        :meth:`step` (default ``"single"``, half the cost; models and gains are always
+        double). :meth:`step` and :meth:`predict` then agree to float32 rounding.
     peak_options : mapping, optional
-        Further keyword arguments of :func:`lqgfourier.spectra.fit_peaks`.
+        Further keyword arguments of :func:`lqgfourier.pfc.fit_peaks`.
     progress : bool, optional
         tqdm progress bar over the per-mode fits.
 
     Attributes
     ----------
-    peaks_ : tuple of lqgfourier.spectra.Peak
+    peaks_ : tuple of Peak
         Every AR(1) term of the per-mode PSD fits (``.k, .l, .freq_hz, .alpha, .sigma2,
-        .kind``), mode by mode, the DC term first (wind-layer terms included for the
-        modes that miss a layer).
-    peak_fit_ : lqgfourier.spectra.PeakFit
-        The per-mode fit (peaks grouped by mode, status, summary).
-    terms_ : tuple of tuple of lqgfourier.spectra.Peak
-        The AR(1) terms of each fitted mode's filter model: :attr:`peak_fit_`'s, except
-        for the modes below ``layer_cutoff`` (the layer-only model).
-    layers_ : tuple
-        Identified wind layers (each with ``.vx``, ``.vy`` in m/s); empty for Modes data
-        or ``wind=False``.
-    layer_shares_ : ndarray, shape ``(len(layers_),)``
-        Each layer's share of the turbulence used by the layer-only model
-        (:func:`lqgfourier.wind.layer_shares`; 0 for the weak layers left out).
-    layer_cutoff_ : float
-        The layer cutoff used (the one chosen by ``layer_cutoff="auto"``).
+        .kind``), on the screen's modes (conjugate partners included), mode by mode, the
+        DC term first; see :meth:`mode_peaks`.
     modes_ : tuple of (int, int)
-        The fitted modes: ``(k, l)`` on the grid of :attr:`transform_` for Screens,
-        ``(column, 0)`` for Modes.
-    noise_var_ : ndarray, shape (n_modes,)
+        The screen's modes in numpy's FFT layout order (Screens), ``(column, 0)`` (Modes).
+    mode_grid_ : ModeGrid or None
+        The model grid and how the screen's modes map onto it (Screens).
+    model_modes_ : tuple of (int, int)
+        The fitted modes on the model grid, one of each conjugate pair.
+    peak_fit_ : PeakFit
+        The fit on the model grid (rows of :attr:`model_modes_`).
+    terms_ : tuple of tuple of Peak
+        Each fitted model mode's filter terms (:attr:`peak_fit_`'s, or the layer-only
+        model below the cutoff).
+    layers_ : tuple of WindLayer
+        Identified wind layers (``.vx``, ``.vy`` in m/s); empty for Modes or
+        ``wind=False``.
+    layer_shares_ : ndarray, shape (n_layers,)
+        Each layer's share of the turbulence in the layer-only model.
+    layer_cutoff_ : float
+        The layer cutoff used.
+    noise_var_ : ndarray, shape (n_fitted_modes,)
         Measurement-noise variance of each fitted mode (coefficient unit squared).
     transform_ : EdgeTransform or None
-        Screen-to-coefficient transform (Screens only).
-    bank_ : lqgfourier.kalman.FilterBank
-        Steady-state filters of every coefficient cell (Screens: the ``rfft2`` layout of
-        :attr:`transform_`, conjugate partners included).
+        Screen-to-coefficient transform (Screens).
+    bank_ : FilterBank
+        Steady-state filters of every coefficient cell.
     fit_summary_ : PFCFitSummary
         Counts and timings.
-    kind_, frame_shape_, dt_, diameter_, pupil_
-        As for every predictor.
-
-    Raises
-    ------
-    ValueError
-        From :meth:`fit` for training shorter than ``nperseg`` frames or bad options;
-        :class:`~lqgfourier.NotFittedError` when used before :meth:`fit`.
 
     References
     ----------
@@ -299,7 +202,7 @@ class PFC(BasePredictor):
         self.progress = progress
 
     # -- fitting ---------------------------------------------------------------------------
-    def _check_options(self) -> None:
+    def _check_params(self) -> None:
         check_int(self.nperseg, "nperseg", minimum=8)
         if self.edge not in EDGE_METHODS:
             raise ValueError(f"edge must be one of {EDGE_METHODS}, got {self.edge!r}")
@@ -324,225 +227,95 @@ class PFC(BasePredictor):
         if self.precision not in ("single", "double"):
             raise ValueError(f"precision must be 'single' or 'double', got {self.precision!r}")
 
-    def fit(self, data: DataSet) -> Self:
-        """Fit the per-mode AR(1)-layer models and their steady-state Kalman gains.
+    def _fit(self, data: DataSet) -> None:
+        model = fit_pfc(
+            data,
+            lag=self._validated_lag(),
+            nperseg=int(self.nperseg),
+            noise_var=self.noise_var,
+            edge=self.edge,
+            pad_factor=self.pad_factor,
+            wind=bool(self.wind),
+            fit_dc=bool(self.fit_dc),
+            dc_sigma2=self.dc_sigma2,
+            max_peaks=int(self.max_peaks),
+            prune=bool(self.prune),
+            prune_hz=float(self.prune_hz),
+            layer_cutoff=self.layer_cutoff,
+            layer_radius=float(self.layer_radius),
+            precision=self.precision,
+            peak_options=self.peak_options,
+            progress=bool(self.progress),
+        )
+        self.transform_ = model.transform
+        self.model_modes_ = model.modes
+        self.peak_fit_ = model.peak_fit
+        self.terms_ = model.terms
+        self.layers_ = model.layers
+        self.layer_shares_ = model.layer_shares
+        self.layer_cutoff_ = model.layer_cutoff
+        self.noise_var_ = model.noise_var
+        self.bank_ = model.bank
+        self.fit_summary_ = model.summary
+        self.is_real_ = isinstance(data, Modes) and not np.iscomplexobj(data.values)
+        if model.transform is not None:
+            self.mode_grid_ = model.transform.mode_grid
+            screen = screen_peak_fit(model.peak_fit, self.mode_grid_)
+        else:
+            screen = model.peak_fit
+        self._screen_fit = screen
+        self.peaks_ = screen.all_peaks()
+        self.modes_ = screen.modes
+
+    def mode_peaks(self, mode: ModeLike, *, grid: GridName = "screen") -> tuple[Peak, ...]:
+        """The fitted AR(1) terms of one mode, the DC term first.
 
         Parameters
         ----------
-        data : Screens or Modes
-            Training data, at least ``nperseg`` frames.
+        mode : (k, l) or int
+            A Fourier mode of the screen (default) or of the model grid
+            (``grid="model"``), or a column index for Modes.
+        grid : {"screen", "model"}, optional
+            The grid that ``mode`` names (and that the returned peaks' ``k, l`` use).
 
         Returns
         -------
-        self
+        tuple of Peak
 
         Raises
         ------
         ValueError
-            For fewer than ``nperseg`` frames or bad options.
+            For a mode outside the grid.
         """
-        self._fit_metadata(data)
-        self._check_options()
-        lag = self._validated_lag()
-        nperseg = int(self.nperseg)
-        require_frames(data, nperseg, what=f"PFC with nperseg={nperseg}")
-        timings: dict[str, float] = {}
+        model_mode = self._model_mode(mode, grid)
+        if isinstance(model_mode, int):
+            return self.peak_fit_.peaks[model_mode]
+        assert self.mode_grid_ is not None
+        if grid == "screen":
+            checked = self.mode_grid_.check(mode, grid="screen")
+            return self._screen_fit.peaks[self._screen_fit.modes.index(checked)]
+        size = self.mode_grid_.size
 
-        clock = time.perf_counter()
-        transform: EdgeTransform | None = None
-        if isinstance(data, Screens):
-            transform = edge_transform(
-                data.pupil,
-                diameter=data.diameter,
-                method=self.edge,  # type: ignore[arg-type]
-                pad_factor=self.pad_factor,
-                dtype=np.float32 if self.precision == "single" else np.float64,
+        def wrap(v: int) -> int:  # rfft2 labels the Nyquist column k = +size/2
+            return (v + size // 2) % size - size // 2
+
+        index = {(wrap(k), wrap(l)): i for i, (k, l) in enumerate(self.peak_fit_.modes)}
+        k, l = model_mode
+        if (k, l) in index:
+            return tuple(
+                dataclasses.replace(p, k=k, l=l) for p in self.peak_fit_.peaks[index[(k, l)]]
             )
-            unique = np.flatnonzero(transform.unique_cells())
-            kk, ll = transform.mode_indices()
-            modes = list(
-                zip(kk.ravel()[unique].tolist(), ll.ravel()[unique].tolist(), strict=True)
-            )
-            coeffs = np.empty((data.n_frames, unique.size), dtype=transform.complex_dtype)
-            for start in range(0, data.n_frames, _FRAME_BLOCK):
-                block = transform.forward(data.phase[start : start + _FRAME_BLOCK])
-                coeffs[start : start + block.shape[0]] = block.reshape(block.shape[0], -1)[
-                    :, unique
-                ]
-        else:
-            coeffs = np.asarray(data.values)
-            modes = [(m, 0) for m in range(data.n_modes)]
-        timings["transform"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
-        psd = mode_psd(coeffs, dt=data.dt, nperseg=nperseg)
-        # Modes that may take the layer-only model, and (for layer_cutoff="auto") the end of
-        # the training series, on which the cutoff is chosen by the filters' residual.
-        auto = self.layer_cutoff == "auto"
-        max_cutoff = max(LAYER_CUTOFFS) if auto else float(self.layer_cutoff)
-        radius = np.hypot(*np.array(modes, dtype=float).T)
-        candidates = np.zeros(0, dtype=int)
-        tail: np.ndarray | None = None
-        if transform is not None and self.wind and max_cutoff > 0:
-            candidates = np.flatnonzero(radius < max_cutoff * transform.size / 2)
-            if auto:
-                tail = np.array(coeffs[-(_CUTOFF_WARMUP + _CUTOFF_SCORED) :])
-        del coeffs
-        timings["psd"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
-        fit = fit_peaks(
-            psd,
-            modes=modes,
-            max_peaks=int(self.max_peaks),
-            fit_dc=bool(self.fit_dc),
-            dc_sigma2=self.dc_sigma2,  # type: ignore[arg-type]
-            progress=bool(self.progress),
-            **dict(self.peak_options or {}),
-        )
-        timings["peaks"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
-        layers: tuple[Any, ...] = ()
-        shares = np.zeros(0)
-        model: tuple[tuple[Peak, ...], ...] = ()
-        n_layer_model = 0
-        if transform is not None and self.wind:
-            diameter = transform.grid_diameter_m
-            layers = tuple(identify_layers(fit, diameter=diameter, n=transform.size))
-            if self.prune and layers:
-                fit = _prune_to_layers(fit, layers, diameter, float(self.prune_hz))
-            fit = fill_unresolved(fit, layers, diameter=diameter, variance=psd.variance())
-            fit = _add_missing_layers(
-                fit, layers, diameter, variance=psd.variance(), min_share=_MIN_LAYER_SHARE
-            )
-            shares, model = _layer_model(
-                fit,
-                layers,
-                transform,
-                candidates,
-                variance=psd.variance(),
-                radius=float(self.layer_radius),
-            )
-        timings["wind"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
-        if self.noise_var == "auto":
-            noise = np.asarray(estimate_noise_var(psd), dtype=float)
-        elif transform is not None:
-            noise = float(self.noise_var) * _noise_gain(transform)
-        else:
-            noise = np.full(len(modes), float(self.noise_var))
-        alpha, sigma2 = _padded_layers(fit.peaks)
-        gains = steady_state_gains(alpha, sigma2, noise)
-        gain = gains.gain
-        n_fallback = gains.n_fallback
-        cutoff = 0.0
-        cutoff_rms: dict[float, float] = {}
-        terms = fit.peaks
-        if model:
-            assert transform is not None  # the layer model needs Screens (checked above)
-            layer_alpha, layer_sigma2 = _padded_layers(model)
-            layer_gains = steady_state_gains(layer_alpha, layer_sigma2, noise[candidates])
-            n_fallback += layer_gains.n_fallback
-            if tail is not None:
-                timings["gains"] = time.perf_counter() - clock
-                clock = time.perf_counter()
-                cutoff, cutoff_rms = _choose_cutoff(
-                    transform,
-                    tail,
-                    (alpha, gain),
-                    (layer_alpha, layer_gains.gain),
-                    candidates,
-                    radius,
-                    lag=lag,
-                )
-                timings["layer_cutoff"] = time.perf_counter() - clock
-                clock = time.perf_counter()
-            else:
-                cutoff = max_cutoff
-            use = radius[candidates] < cutoff * transform.size / 2
-            alpha, gain = _replace_rows(
-                (alpha, gain), (layer_alpha[use], layer_gains.gain[use]), candidates[use]
-            )
-            replaced = list(terms)
-            for i, mode_terms, chosen in zip(candidates, model, use, strict=True):
-                if chosen:
-                    replaced[i] = mode_terms
-            terms = tuple(replaced)
-            n_layer_model = int(use.sum())
-        del tail
-        if transform is not None:
-            alpha, gain = _all_cells(transform, alpha, gain)
-        bank = bank_from_gains(alpha, gain, lag=lag)
-        timings["gains"] = timings.get("gains", 0.0) + time.perf_counter() - clock
-
-        self.transform_ = transform
-        self.modes_ = tuple(modes)
-        self.peak_fit_ = fit
-        self.peaks_ = fit.all_peaks()
-        self.terms_ = terms
-        self.layers_ = layers
-        self.layer_shares_ = shares
-        self.layer_cutoff_ = cutoff
-        self.noise_var_ = noise
-        self.bank_ = bank
-        self.is_real_ = isinstance(data, Modes) and not np.iscomplexobj(data.values)
-        self.fit_summary_ = PFCFitSummary(
-            n_modes=len(modes),
-            n_fitted=sum(1 for st in fit.status if st == "fit"),
-            n_dc_only=sum(1 for st in fit.status if st == "dc-only"),
-            n_wind_assigned=sum(1 for st in fit.status if st == "wind"),
-            n_wind_terms=len(fit.all_peaks("wind")),
-            n_peaks=len(fit.all_peaks("fit")),
-            n_failed_fits=fit.summary.n_failed,
-            n_layers_max=int(bank.n_layers.max(initial=0)),
-            n_dare_fallback=n_fallback,
-            n_direct=bank.n_direct,
-            n_layer_model=n_layer_model,
-            layer_cutoff=cutoff,
-            cutoff_rms_nm=cutoff_rms,
-            noise_var_median=float(np.median(noise)),
-            edge=self.edge if transform is not None else "modes",
-            grid_size=transform.size if transform is not None else 0,
-            peak_summary=fit.summary,
-            timings_s=timings,
-        )
-        self.reset()
-        return self
+        partner = self.peak_fit_.peaks[index[(wrap(-k), wrap(-l))]]
+        return tuple(dataclasses.replace(p.conjugate(), k=k, l=l) for p in partner)
 
     # -- prediction ------------------------------------------------------------------------
-    def _check_fitted(self) -> None:
-        super()._check_fitted()
-        if not hasattr(self, "bank_"):
-            from .base import NotFittedError
-
-            raise NotFittedError("this PFC is not fitted yet; call fit(train) first")
-
-    def predict(self, data: DataSet) -> np.ndarray:
-        """Causal predictions: ``out[t]`` from frames ``<= t - lag``, NaN for ``t < lag``.
-
-        The steady-state filters start from a zero state at the first test frame and run
-        over the whole set, all modes vectorised (:meth:`lqgfourier.kalman.FilterBank.run`).
-
-        Parameters
-        ----------
-        data : Screens or Modes
-            Test data shaped like the training data.
-
-        Returns
-        -------
-        ndarray
-            Shaped like ``data.array``: float64 screens (zero outside the pupil) or modes
-            (complex if the data are complex).
-        """
-        self._check_predict_data(data)
-        self._check_fitted()
+    def _predict(self, data: DataSet) -> np.ndarray:
+        # The filters start from a zero state at the first test frame.
         lag = self._validated_lag()
         out = self._nan_output(data)
         if isinstance(data, Screens):
             tr = self.transform_
-            assert tr is not None  # fitted on Screens (checked above)
+            assert tr is not None  # fitted on Screens (checked by predict)
             filt = self.bank_.start(scale=tr.scale.ravel(), dtype=tr.complex_dtype)
             n_pred = max(0, data.n_frames - lag)
             for outer in range(0, n_pred, _SOURCE_BLOCK):
@@ -566,26 +339,7 @@ class PFC(BasePredictor):
             out[lag:] = pred.real if self.is_real_ else pred
         return out
 
-    def step(self, frame: np.ndarray) -> np.ndarray:
-        """Push the newest frame; return the prediction of the frame ``lag`` steps later.
-
-        The online filter continues from the previous call (or from zero after
-        :meth:`fit` and :meth:`reset`); ``step`` over a series gives what
-        :meth:`predict` gives for it, shifted by ``lag`` (to ~1e-13 relative or better
-        with ``precision="double"``, to float32 rounding with ``"single"``; see
-        ``precision``).
-
-        Parameters
-        ----------
-        frame : ndarray
-            One screen ``(n, n)`` in nm, or one row of mode values ``(n_modes,)``.
-
-        Returns
-        -------
-        ndarray
-            Shaped like ``frame`` (screens: float64, zero outside the pupil).
-        """
-        frame = self._check_frame(frame)
+    def _step(self, frame: np.ndarray) -> np.ndarray:
         if self.kind_ == "screens":
             tr = self.transform_
             assert tr is not None
@@ -595,98 +349,44 @@ class PFC(BasePredictor):
         pred = self._online.advance(frame[None, :])[0]
         return pred.real if self.is_real_ else pred
 
-    def reset(self) -> None:
-        """Restart the online filter of :meth:`step` from a zero state."""
-        if hasattr(self, "bank_"):
-            if self.transform_ is not None:
-                self._online = self.bank_.start(
-                    scale=self.transform_.scale.ravel(), dtype=self.transform_.complex_dtype
-                )
-            else:
-                self._online = self.bank_.start()
+    def _reset(self) -> None:
+        if self.transform_ is not None:
+            self._online = self.bank_.start(
+                scale=self.transform_.scale.ravel(), dtype=self.transform_.complex_dtype
+            )
+        else:
+            self._online = self.bank_.start()
 
     # -- analysis --------------------------------------------------------------------------
-    def _check_mode(self, mode: ModeLike) -> ModeLike:
-        self._check_fitted()
-        if self.kind_ == "modes" or self.transform_ is None:
-            return super()._check_mode(mode)
-        size = self.transform_.size
-        if not (isinstance(mode, tuple) and len(mode) == 2):
-            raise ValueError(f"mode must be a Fourier mode (k, l) for Screens data, got {mode!r}")
-        lo, hi = -(size // 2), (size + 1) // 2
-        for name, value in zip(("k", "l"), mode, strict=True):
-            check_int(value, name)
-            if not lo <= value < hi:
-                raise ValueError(
-                    f"mode index {name}={value} must lie in [{lo}, {hi}): PFC's modes live on "
-                    f"the {size} x {size} grid of its edge transform (grid side "
-                    f"{self.transform_.grid_diameter_m:g} m)"
-                )
-        return (int(mode[0]), int(mode[1]))
-
-    def transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        r"""The steady-state filter of one mode, measurement to ``lag``-ahead prediction.
-
-        With ``x(t|t) = F x(t-1|t-1) + K y(t)``, ``F = (I - K C) A``, and the prediction
-        ``H x(t|t)`` (``H = C A^lag``), the filter is
-        ``H(z) = H (I - F z^-1)^-1 K``, discrete with the training ``dt``.
-
-        Complex modes have complex coefficients, which python-control silently drops.
-        For them the result is the exact **2x2 real form** acting on ``(Re c, Im c)``,
-        ``[[Re H, -Im H], [Im H, Re H]]`` (inputs and outputs ordered real part first,
-        all four entries over the real denominator ``D conj(D)``);
-        :func:`lqgfourier.rejection` and the other analysis functions take it and
-        recover the complex scalar ``H = N / D``. A mode whose filter has real
-        coefficients (e.g. ``(0, 0)``) gives a SISO transfer function, and so does real
-        Modes data, where the prediction is the real part of the filter output: there the
-        result is ``Re H`` (the filter with impulse response ``Re h``).
-        See :func:`lqgfourier.kalman.mode_transfer_function` for the accuracy of the
-        polynomial form near poles close to ``z = 1``.
-
-        Parameters
-        ----------
-        mode : (k, l) or int
-            A Fourier mode on the grid of :attr:`transform_` (for ``edge="masked"`` the
-            screen's own ``n x n`` grid; with padding, mode ``(k, l)`` of the screen grid is
-            ``(pad k, pad l)``), or a column index for Modes.
-
-        Returns
-        -------
-        control.TransferFunction
-        """
-        mode = self._check_mode(mode)
-        alpha, gain, conjugate = self._mode_filter(mode)
-        if conjugate:
-            alpha, gain = np.conj(alpha), np.conj(gain)
+    def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
+        # H(z) = G (I - F z^-1)^-1 K with F = (I - K C) A, G = C A^lag: polynomial form.
+        alpha, gain = self._mode_filter(mode)
         return mode_transfer_function(
             alpha, gain, lag=self._validated_lag(), dt=self.dt_, real_input=self.is_real_
         )
 
-    def state_space(self, mode: ModeLike) -> control.StateSpace:
-        r"""The exact steady-state filter of one mode as a discrete state space.
+    def _state_space(self, mode: ModeLike) -> control.StateSpace:
+        # The same filter from its matrices: exact where polynomial coefficients of
+        # several poles near z = 1 lose precision, so analysis prefers it.
+        alpha, gain = self._mode_filter(mode)
+        return mode_state_space(
+            alpha, gain, lag=self._validated_lag(), dt=self.dt_, real_input=self.is_real_
+        )
 
-        The filter of :meth:`transfer_function`, realised from its matrices instead of
-        polynomial coefficients: with the state ``s(t) = x(t-1|t-1)``,
-        ``s(t+1) = F s(t) + K y(t)`` and the prediction ``H F s(t) + H K y(t)``
-        (``F = (I - K C) A``, ``H = C A^lag``), i.e.
-        ``control.ss(real_form(F), real_form(K), real_form(H F), real_form(H K), dt)``
-        (:func:`lqgfourier.kalman.mode_state_space`). Polynomial coefficients of modes with
-        several AR(1) terms near ``z = 1`` lose precision (spurious unstable closed loops
-        in the analysis); the state matrix keeps its poles to machine precision, so the
-        analysis functions (:func:`lqgfourier.rejection`,
-        :func:`lqgfourier.stability_margins`, :func:`lqgfourier.margin_map`, ...) use
-        this method when it exists.
+    def state_space(self, mode: ModeLike, *, grid: GridName = "screen") -> control.StateSpace:
+        """One mode's steady-state filter as an exact discrete state space.
 
-        Forms, as for :meth:`transfer_function`: complex filters give the 2x2 real form
-        on ``(Re c, Im c)`` (``2 L`` states for ``L`` AR(1) terms); filters with real
-        coefficients (e.g. mode ``(0, 0)``) and real Modes data (prediction = real part of
-        the filter output) give a SISO system (first input column and first output row
-        of the real form).
+        With the state ``s(t) = x(t-1|t-1)``: ``s(t+1) = F s(t) + K y(t)``, prediction
+        ``G F s(t) + G K y(t)`` (:func:`lqgfourier.kalman.mode_state_space`). Complex
+        filters come in the real form on ``(Re c, Im c)``; real ones (and real Modes
+        data, predicted as the real part) as SISO.
 
         Parameters
         ----------
         mode : (k, l) or int
             As for :meth:`transfer_function`.
+        grid : {"screen", "model"}, optional
+            The grid that ``mode`` names.
 
         Returns
         -------
@@ -702,29 +402,22 @@ class PFC(BasePredictor):
         >>> rng = np.random.default_rng(1)
         >>> w = rng.normal(size=4_000) + 1j * rng.normal(size=4_000)
         >>> data = lf.Modes(scipy.signal.lfilter([1.0], [1.0, -a], w)[:, None], dt=dt)
-        >>> p = lf.PFC(lag=2, nperseg=1024, progress=False).fit(data)
-        >>> sys = p.state_space(0)
-        >>> sys.ninputs, sys.noutputs, sys.dt == dt
+        >>> sys = lf.PFC(lag=2, nperseg=1024, progress=False).fit(data).state_space(0)
+        >>> sys.ninputs, sys.noutputs, bool(np.max(np.abs(sys.poles())) < 1)
         (2, 2, True)
-        >>> bool(np.max(np.abs(sys.poles())) < 1)  # a stable filter
-        True
         """
-        mode = self._check_mode(mode)
-        alpha, gain, conjugate = self._mode_filter(mode)
-        if conjugate:
-            alpha, gain = np.conj(alpha), np.conj(gain)
-        return mode_state_space(
-            alpha, gain, lag=self._validated_lag(), dt=self.dt_, real_input=self.is_real_
-        )
+        return self._state_space(self._model_mode(mode, grid))
 
-    def _mode_filter(self, mode: ModeLike) -> tuple[np.ndarray, np.ndarray, bool]:
-        """AR(1) coefficients and gains of one mode (unpadded), and whether to conjugate."""
+    def _mode_filter(self, mode: ModeLike) -> tuple[np.ndarray, np.ndarray]:
+        """AR(1) coefficients and gains of one model-grid mode (or column), unpadded."""
+        conjugate = False
         if self.kind_ == "modes":
-            cell, conjugate = int(mode), False  # type: ignore[arg-type]
+            cell = int(mode)  # type: ignore[arg-type]
         else:
             tr = self.transform_
             assert tr is not None and isinstance(mode, tuple)
             k, l = mode
+            # The bank holds the rfft2 half (k >= 0); k < 0 is the partner's conjugate.
             conjugate = k < 0
             if conjugate:
                 k, l = -k, -l
@@ -733,4 +426,7 @@ class PFC(BasePredictor):
         alpha = self.bank_.alpha[cell]
         gain = self.bank_.gain[cell]
         keep = (alpha != 0) | (gain != 0)
-        return alpha[keep], gain[keep], conjugate
+        alpha, gain = alpha[keep], gain[keep]
+        if conjugate:
+            alpha, gain = np.conj(alpha), np.conj(gain)
+        return alpha, gain

@@ -60,29 +60,31 @@ def predictor_class(name: str) -> type[BasePredictor]:
         ) from None
 
 
-def register(name: str, cls: type[BasePredictor]) -> type[BasePredictor]:
-    """Register ``cls`` under ``name`` (replacing an earlier entry of that name).
+def register(name: str, predictor_class: type[BasePredictor]) -> type[BasePredictor]:
+    """Register a predictor class under ``name`` (replacing an earlier entry of that name).
 
     Parameters
     ----------
     name : str
         A Python identifier, the name used by ``--predictors`` and sweep files.
-    cls : type
+    predictor_class : type
         A :class:`~lqgfourier.predictors.BasePredictor` subclass.
 
     Returns
     -------
     type
-        ``cls``, so that ``register`` can decorate a class definition.
+        ``predictor_class``.
 
     Raises
     ------
     ValueError
-        If ``name`` is not an identifier or ``cls`` is not a predictor class.
+        If ``name`` is not an identifier or ``predictor_class`` is not a predictor class.
     """
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"name must be a Python identifier, got {name!r}")
-    if not (isinstance(cls, type) and issubclass(cls, BasePredictor)):
-        raise ValueError(f"cls must be a BasePredictor subclass, got {cls!r}")
-    REGISTRY[name] = cls
-    return cls
+    if not (isinstance(predictor_class, type) and issubclass(predictor_class, BasePredictor)):
+        raise ValueError(
+            f"predictor_class must be a BasePredictor subclass, got {predictor_class!r}"
+        )
+    REGISTRY[name] = predictor_class
+    return predictor_class

@@ -1,7 +1,8 @@
 """Reports: Markdown and HTML with figures, and the battle report."""
 
 from .battle_report import PSD_MODES, REJECTION_MODE, write_battle_report, write_telemetry_report
-from .report import DEFAULT_PACKAGES, Report, ReportPaths, markdown_to_html, package_versions
+from .provenance import DEFAULT_PACKAGES, package_versions, source_commit
+from .report import Report, ReportPaths, markdown_to_html
 
 __all__ = [
     "DEFAULT_PACKAGES",
@@ -11,6 +12,7 @@ __all__ = [
     "ReportPaths",
     "markdown_to_html",
     "package_versions",
+    "source_commit",
     "write_battle_report",
     "write_telemetry_report",
 ]

@@ -1,18 +1,24 @@
 """The battle's report: the study's table beside ours, figures, movie, parameters.
 
-:func:`write_battle_report` turns a :class:`~lqgfourier.battle.BattleResult` into
+:func:`write_battle_report` turns a :class:`~lqgfourier.experiments.BattleResult` into
 ``DIR/report.md`` (figures as PNG files beside it) and a self-contained
 ``DIR/report.html``, plus ``DIR/battle.csv`` (one row per atmosphere and predictor) and
-``DIR/battle.json``. Everything here draws or writes; the numbers come from
-:func:`lqgfourier.battle.run_battle`.
+``DIR/battle.json`` (the rows, sizes, wall time, commit and versions, machine-readable);
+:func:`write_telemetry_report` likewise writes ``DIR/telemetry.json``. Everything here
+draws or writes; the numbers come from :func:`lqgfourier.experiments.run_battle`.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import datetime
 import io
 import math
+import os
 import platform
+import shlex
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,10 +26,16 @@ from typing import Any
 import numpy as np
 
 from .. import io as lfio
+from ..analysis.responses import frequency_response
 from ..core.metrics import strehl
 from ..experiments.battle import STUDY_RESULTS, AtmosphereOutcome, BattleResult
+from ..pfc.peak_fitting import fit_peaks
 from ..pfc.psd import mode_psd
-from ..plotting.battle import _psd_figure, _rejection_figure
+from ..plotting.battle import bode_figure, psd_panels
+from ..plotting.figures import use_noninteractive_backend
+from ..predictors.pfc import PFC
+from ..transforms.fourier import fourier_modes, wind_frequency_hz
+from .provenance import package_versions, source_commit
 from .report import Report, ReportPaths
 
 __all__ = ["PSD_MODES", "REJECTION_MODE", "write_battle_report", "write_telemetry_report"]
@@ -66,7 +78,7 @@ def _explain_integrator(result: BattleResult) -> str:
                 f"{shift / pixel:.3f} px) x {step_rms:.0f} nm = {estimate:.2f} nm."
             )
         else:
-            # The study's Cn2 table sums to r0 = 8 cm (DESIGN.md); the residual scales as
+            # The study's Cn2 table sums to r0 = 8 cm; the residual scales as
             # r0^(-5/6).
             scaled = ours * (0.15 / 0.08) ** (5 / 6)
             line += (
@@ -96,6 +108,35 @@ def _explain_integrator(result: BattleResult) -> str:
             "quasi-integrator are the numbers that compare.",
         ]
     )
+
+
+def _max_rss_gb() -> float | None:
+    """Peak resident memory of this process so far, GB (None where unsupported)."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return None
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # ru_maxrss is in bytes on macOS, in kilobytes elsewhere.
+    return peak / 1e9 if sys.platform == "darwin" else peak * 1024 / 1e9
+
+
+def _run_record(command: Sequence[str] | None) -> dict[str, Any]:
+    """Where and how a run was made, for its results file."""
+    argv = sys.argv if command is None else command
+    return {
+        "command": shlex.join(map(str, argv)),
+        "source": source_commit(),
+        "versions": package_versions(),
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
+        # ru_maxrss also counts the pages of memory-mapped screens that were read.
+        "max_rss_gb": _max_rss_gb(),
+        # Other work on the machine slows a run down; the 15-minute average spans most of it.
+        "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+    }
 
 
 def _rows_csv(result: BattleResult, path: Path) -> Path:
@@ -135,21 +176,58 @@ def _wind_table(outcome: AtmosphereOutcome) -> str:
         f"PFC identified {len(layers)} layer(s): "
         + ", ".join(f"({w.vx:.2f}, {w.vy:.2f}) m/s" for w in layers)
     )
-    if pfc is not None and hasattr(pfc, "peak_fit_") and getattr(pfc, "transform_", None):
+    grid = getattr(pfc, "mode_grid_", None)
+    if isinstance(pfc, PFC) and grid is not None:
         from ..pfc.identification import peak_identification
 
-        ident = peak_identification(
-            pfc.peak_fit_, outcome.layers, diameter=pfc.transform_.grid_diameter_m
-        )
+        # Counted on the model grid, where PFC fitted one mode of each conjugate pair.
+        ident = peak_identification(pfc.peak_fit_, outcome.layers, diameter=grid.grid_diameter_m)
         lines += [
             "",
             "Per-mode peaks within 2 Hz of each true layer (the study's Table 2), counted "
-            f"on PFC's {pfc.transform_.size} x {pfc.transform_.size} edge-handled grid "
-            "(half-plane of unique modes):",
+            f"on PFC's {grid.size} x {grid.size} model grid (half-plane of unique modes):",
             "",
             ident.table(),
         ]
     return "\n".join(lines)
+
+
+def _psd_figure(outcome: AtmosphereOutcome, modes: Sequence[tuple[int, int]]) -> Any:
+    """The PSD panels of ``modes`` of the training screens, with peaks fitted to them."""
+    train = outcome.train
+    nperseg = 1024 if train.n_frames >= 2048 else max(64, train.n_frames // 2)
+    psd = mode_psd(fourier_modes(train, modes).values, dt=train.dt, nperseg=nperseg)
+    fit = fit_peaks(psd, modes=list(modes), progress=False)
+    wind = [
+        [
+            float(wind_frequency_hz(k, l, layer.vx, layer.vy, train.diameter))
+            for layer in outcome.layers
+        ]
+        for k, l in modes
+    ]
+    titles = [f"{outcome.name}: mode ({k}, {l})" for k, l in modes]
+    return psd_panels(psd, fit, list(modes), titles=titles, wind_hz=wind)
+
+
+def _rejection_figure(outcome: AtmosphereOutcome, mode: tuple[int, int]) -> Any:
+    """Every predictor's rejection on the screen's ``mode``, its test PSD behind."""
+    test = outcome.test
+    freqs = np.linspace(-0.5 / test.dt, 0.5 / test.dt, 2001)
+    responses = {}
+    for label, p in outcome.predictors.items():
+        if label == "leaky":
+            continue
+        try:
+            responses[label] = frequency_response(p, freqs, mode=mode, name=label)
+        except ValueError:
+            continue
+    coeffs = fourier_modes(test, [mode]).values[:, 0]
+    psd = mode_psd(coeffs[:, None], dt=test.dt, nperseg=min(1024, test.n_frames // 2))
+    return bode_figure(
+        responses,
+        (psd.freqs_hz, psd.psd[0]),
+        f"{outcome.name}: rejection R (solid) and noise transfer H (dashed), mode {mode}",
+    )
 
 
 def write_battle_report(
@@ -165,7 +243,7 @@ def write_battle_report(
     Parameters
     ----------
     result : BattleResult
-        From :func:`lqgfourier.battle.run_battle`.
+        From :func:`lqgfourier.experiments.run_battle`.
     out_dir : str or path
         Report folder (created).
     command : sequence of str, optional
@@ -179,14 +257,10 @@ def write_battle_report(
     -------
     ReportPaths
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..plotting.movie import write_residual_movie
     from ..plotting.time_domain import plot_contrast_curves, plot_rms_time
 
+    use_noninteractive_backend()
     out = Path(out_dir)
     report = Report("The battle of the predictive wavefront controls", out_dir=out)
     sizes = result.sizes
@@ -270,13 +344,8 @@ def write_battle_report(
         caption=f"{movie_outcome.name}: turbulence and residuals (the "
         "study's Figure 5), each panel on its own colour scale.",
     )
-    plt.close("all")
 
-    csv_path = _rows_csv(result, out / "battle.csv")
-    lfio.atomic_write_json(out / "battle.json", {"rows": result.rows()})
-    report.add_file(csv_path, caption="One row per atmosphere and predictor.")
-
-    parameters: dict[str, Any] = {
+    setup: dict[str, Any] = {
         "preset": sizes.name,
         "sizes": {
             "n_test": sizes.n_test,
@@ -290,11 +359,28 @@ def write_battle_report(
         "seed": result.seed,
         "eval_diameter_m": result.eval_diameter_m,
         "wavelength_nm": result.wavelength_nm,
-        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
         "predictors": {
             name: outcome.result.info.get("predictors", {})
             for name, outcome in result.outcomes.items()
         },
+    }
+    csv_path = _rows_csv(result, out / "battle.csv")
+    json_path = lfio.atomic_write_json(
+        out / "battle.json",
+        {
+            "kind": "battle",
+            **setup,
+            "wall_time_s": result.seconds,
+            **_run_record(command),
+            "rows": result.rows(),
+        },
+    )
+    report.add_file(csv_path, caption="One row per atmosphere and predictor.")
+    report.add_file(json_path, caption="The rows with the sizes, wall time and versions (JSON).")
+
+    parameters: dict[str, Any] = {
+        **setup,
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
         "fit_seconds": {name: o.fit_seconds for name, o in result.outcomes.items()},
         "study_strehl_marechal": {
             name: {k: float(strehl(v[0], 500.0)) for k, v in values.items()}
@@ -312,7 +398,7 @@ def write_telemetry_report(
     *,
     command: Sequence[str] | None = None,
 ) -> ReportPaths:
-    """Write the telemetry comparison of :func:`lqgfourier.battle.run_telemetry_battle`.
+    """Write the telemetry comparison of :func:`lqgfourier.experiments.run_telemetry_battle`.
 
     Parameters
     ----------
@@ -327,23 +413,17 @@ def write_telemetry_report(
     -------
     ReportPaths
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..analysis.responses import frequency_response
     from ..experiments.telemetry_battle import STUDY_TELEMETRY
-    from ..plotting.responses import plot_bode
-    from ..plotting.spectra import plot_psd_peaks
     from ..plotting.time_domain import plot_rms_time
 
+    use_noninteractive_backend()
     out = Path(out_dir)
     result = outcome.result
+    lag = next(iter(outcome.predictors.values())).lag
     report = Report(f"Predictors on {outcome.name} telemetry", out_dir=out)
     report.add_text(
         f"Trained on the first {outcome.train.n_frames} frames, replayed on the last "
-        f"{outcome.test.n_frames} at lag {next(iter(outcome.predictors.values())).lag} "
+        f"{outcome.test.n_frames} at lag {lag} "
         f"(dt = {outcome.test.dt * 1e3:g} ms), residual RMS over the modes "
         f"({', '.join(outcome.test.names)}) in {result.unit}. The study's Keck row is a "
         "wavefront in nm at 1633 nm; only the ratios compare: "
@@ -366,15 +446,14 @@ def write_telemetry_report(
     train = outcome.train
     nperseg = min(1024, train.n_frames // 2)
     psd = mode_psd(np.asarray(train.values), dt=train.dt, nperseg=nperseg)
-    if pfc is not None and hasattr(pfc, "peak_fit_"):
-        fig, axes = plt.subplots(
-            1, train.n_modes, figsize=(5.5 * train.n_modes, 3.6), squeeze=False
+    if isinstance(pfc, PFC):
+        # PFC fitted its peaks on a PSD of the same frames and segment length.
+        fig = psd_panels(
+            psd,
+            pfc.peak_fit_,
+            list(range(len(train.names))),
+            titles=[f"{name}: PSD and PFC's fitted peaks" for name in train.names],
         )
-        for m, ax in enumerate(axes[0]):
-            # PFC fitted its peaks on a PSD of the same frames and segment length.
-            plot_psd_peaks(psd, pfc.peak_fit_, m, ax=ax)
-            ax.set_title(f"{train.names[m]}: PSD and PFC's fitted peaks")
-        fig.tight_layout()
         report.add_figure(fig, "psd", caption="Vibration peaks and PFC's AR(1) fits.")
 
     freqs = np.linspace(0.0, 0.5 / train.dt, 2001)
@@ -384,23 +463,39 @@ def write_telemetry_report(
             responses[label] = frequency_response(p, freqs, mode=0, name=label)
         except ValueError:
             continue
-    fig, ax = plt.subplots(figsize=(8, 4))
-    plot_bode(responses, psd=(psd.freqs_hz, psd.psd[0]), ax=ax)
-    ax.set_ylim(-60.0, 15.0)
-    ax.set_title(f"{train.names[0]}: rejection R (solid) and noise transfer H (dashed)")
-    fig.tight_layout()
-    report.add_figure(fig, "rejection", caption="Rejection transfer functions.")
-    plt.close("all")
-
-    report.add_parameters(
-        {
-            "data": outcome.name,
-            "n_train": outcome.train.n_frames,
-            "n_test": outcome.test.n_frames,
-            "dt_s": outcome.test.dt,
-            "predictors": result.info.get("predictors", {}),
-            "fit_seconds": outcome.fit_seconds,
-        },
-        command=command,
+    fig = bode_figure(
+        responses,
+        (psd.freqs_hz, psd.psd[0]),
+        f"{train.names[0]}: rejection R (solid) and noise transfer H (dashed)",
     )
+    report.add_figure(fig, "rejection", caption="Rejection transfer functions.")
+
+    setup = {
+        "data": outcome.name,
+        "n_train": outcome.train.n_frames,
+        "n_test": outcome.test.n_frames,
+        "dt_s": outcome.test.dt,
+        "lag": lag,
+        "predictors": result.info.get("predictors", {}),
+        "fit_seconds": outcome.fit_seconds,
+    }
+    rows = [
+        {**dataclasses.asdict(row), "fit_s": outcome.fit_seconds.get(row.name)}
+        for row in result.summary()
+    ]
+    json_path = lfio.atomic_write_json(
+        out / "telemetry.json",
+        {
+            "kind": "telemetry",
+            **setup,
+            "unit": result.unit,
+            "baseline": result.baseline,
+            "errors": dict(outcome.errors),
+            "study_nm": {k: list(v) for k, v in STUDY_TELEMETRY.items()},
+            **_run_record(command),
+            "rows": rows,
+        },
+    )
+    report.add_file(json_path, caption="The rows with the sizes and versions (JSON).")
+    report.add_parameters(setup, command=command)
     return report.write()

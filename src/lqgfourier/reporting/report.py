@@ -4,11 +4,9 @@
 the run's parameters, then :meth:`Report.write` produces
 
 - ``report.md`` -- the Markdown, figures and files linked by relative paths;
-- ``report.html`` -- the same content converted to HTML by a small built-in converter
-  (:func:`markdown_to_html`, for the subset the report emits: headings, paragraphs, pipe
-  tables, fenced code blocks, images, links, lists, inline code, bold and italics), with
-  every figure and file embedded as a base64 ``data:`` URI, so the one file shows
-  everything offline;
+- ``report.html`` -- the same content converted to HTML by markdown-it-py
+  (:func:`markdown_to_html`), with every figure and file embedded as a base64 ``data:``
+  URI, so the one file shows everything offline;
 - ``parameters.json`` -- when :meth:`Report.add_parameters` was called: the parameters,
   package versions and command line, machine-readable for a rerun.
 
@@ -21,7 +19,6 @@ from __future__ import annotations
 
 import base64
 import html
-import importlib.metadata
 import json
 import mimetypes
 import os
@@ -32,59 +29,26 @@ import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from io import BytesIO
 from pathlib import Path
 from typing import Any
 
+from markdown_it import MarkdownIt
+from markdown_it.rules_core import StateCore
+
 from ..io.atomic import _atomic_handle, atomic_write_json, atomic_write_text
+from ..plotting.figures import figure_png
+from .provenance import DEFAULT_PACKAGES, package_versions
 
-__all__ = ["DEFAULT_PACKAGES", "Report", "ReportPaths", "markdown_to_html", "package_versions"]
-
-
-DEFAULT_PACKAGES = (
-    "lqgfourier",
-    "numpy",
-    "scipy",
-    "control",
-    "hcipy",
-    "cvxpy",
-    "filterpy",
-    "matplotlib",
-)
-
-
-"""Packages whose versions :meth:`Report.add_parameters` records by default."""
+__all__ = ["Report", "ReportPaths", "markdown_to_html"]
 
 
 _RESERVED = {"report.md", "report.html", "parameters.json"}
-
-
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-
-
 _IMAGE_SUFFIXES = {".png", ".gif", ".jpg", ".jpeg", ".svg", ".webp"}
+_TABLE_RULE = re.compile(r"^\|?\s*:?-+:?\s*(\|\s*:?-+:?\s*)*\|?\s*$")
 
 
 PathLike = str | os.PathLike[str]
-
-
-def package_versions(packages: Sequence[str] = DEFAULT_PACKAGES) -> dict[str, str]:
-    """Installed versions of ``packages`` (``"not installed"`` when absent), and Python's.
-
-    Examples
-    --------
-    >>> from lqgfourier.reporting import package_versions
-    >>> sorted(package_versions(["numpy"]))
-    ['numpy', 'python']
-    """
-    out = {}
-    for name in packages:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    out["python"] = platform.python_version()
-    return out
 
 
 @dataclass(frozen=True)
@@ -214,7 +178,20 @@ class Report:
     # -- content --------------------------------------------------------------------------
 
     def add_heading(self, text: str, *, level: int = 2) -> None:
-        """Add a heading (``level`` 1 to 6; 1 is the title's level)."""
+        """Add a heading.
+
+        Parameters
+        ----------
+        text : str
+            The heading.
+        level : int, optional
+            1 to 6; 1 is the title's level (default 2).
+
+        Raises
+        ------
+        ValueError
+            For another level or an empty heading.
+        """
         if not isinstance(level, int) or not 1 <= level <= 6:
             raise ValueError(f"level must be an integer from 1 to 6, got {level!r}")
         text = " ".join(str(text).split())
@@ -223,13 +200,26 @@ class Report:
         self._blocks.append("#" * level + " " + text)
 
     def add_text(self, markdown: str) -> None:
-        """Add Markdown text (paragraphs, lists, code blocks, inline formatting)."""
+        """Add Markdown text.
+
+        Parameters
+        ----------
+        markdown : str
+            Paragraphs, lists, code blocks, inline formatting.
+        """
         text = str(markdown).strip("\n")
         if text.strip():
             self._blocks.append(text)
 
     def add_table(self, markdown_table: str, *, caption: str | None = None) -> None:
-        """Add a Markdown pipe table (header row, ``|---|`` row, body rows).
+        """Add a Markdown pipe table.
+
+        Parameters
+        ----------
+        markdown_table : str
+            Header row, ``|---|`` row, body rows.
+        caption : str, optional
+            A caption below the table.
 
         Raises
         ------
@@ -288,20 +278,13 @@ class Report:
             data = source.read_bytes()
             if not data.startswith(b"\x89PNG"):
                 raise ValueError(f"figure {source} is not a PNG file")
+        elif hasattr(getattr(figure, "figure", figure), "savefig"):  # an Axes has .figure
+            data = figure_png(figure, dpi=self.dpi, close=close)
         else:
-            fig = getattr(figure, "figure", figure)  # an Axes gives its Figure
-            if not hasattr(fig, "savefig"):
-                raise ValueError(
-                    f"figure must be a matplotlib Figure or Axes or a PNG path, got "
-                    f"{type(figure).__name__}"
-                )
-            buffer = BytesIO()
-            fig.savefig(buffer, format="png", dpi=self.dpi)
-            data = buffer.getvalue()
-            if close:
-                import matplotlib.pyplot as plt
-
-                plt.close(fig)
+            raise ValueError(
+                f"figure must be a matplotlib Figure or Axes or a PNG path, got "
+                f"{type(figure).__name__}"
+            )
         self._assets[name] = _Asset(name, "figure", data, None)
         self._n_figures += 1
         self._blocks.append(_figure_block(name, caption, f"Figure {self._n_figures}"))
@@ -483,141 +466,38 @@ def _figure_block(name: str, caption: str, label: str | None) -> str:
     return block
 
 
-_TABLE_RULE = re.compile(r"^\|?\s*:?-+:?\s*(\|\s*:?-+:?\s*)*\|?\s*$")
+def _markdown_parser(resolve: Callable[[str], str]) -> MarkdownIt:
+    """CommonMark with pipe tables; raw HTML is escaped; targets go through ``resolve``."""
+    parser = MarkdownIt("commonmark", {"html": False}).enable("table")
 
+    def resolve_targets(state: StateCore) -> None:
+        for block in state.tokens:
+            for token in block.children or ():
+                if token.type == "image":
+                    token.attrSet("src", resolve(str(token.attrGet("src"))))
+                elif token.type == "link_open":
+                    target = str(token.attrGet("href"))
+                    resolved = resolve(target)
+                    if resolved != target:  # an embedded file: keep its name for "save as"
+                        token.attrSet("href", resolved)
+                        token.attrSet("download", target)
 
-_HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*#*\s*$")
-
-
-_FENCE = re.compile(r"^(```|~~~)\s*([\w+-]*)\s*$")
-
-
-_BULLET = re.compile(r"^\s{0,3}[-*+]\s+(.*)$")
-
-
-_NUMBERED = re.compile(r"^\s{0,3}\d+[.)]\s+(.*)$")
-
-
-_CODE_SPAN = re.compile(r"(`+)(.+?)\1")
-
-
-_IMAGE = re.compile(r"!\[([^\]]*)\]\(\s*([^)\s]+)\s*\)")
-
-
-_LINK = re.compile(r"\[([^\]]+)\]\(\s*([^)\s]+)\s*\)")
-
-
-_BOLD = re.compile(r"\*\*(?=\S)(.+?)(?<=\S)\*\*")
-
-
-_ITALIC = re.compile(r"(?<![\w*])\*(?=\S)(.+?)(?<=\S)\*(?![\w*])")
-
-
-_ESCAPABLE = "\\`*_{}[]()#+-.!|"
-
-
-def _split_row(line: str) -> list[str]:
-    """Cells of a pipe-table row; ``\\|`` is a literal bar."""
-    line = line.strip()
-    if line.startswith("|"):
-        line = line[1:]
-    if line.endswith("|") and not line.endswith("\\|"):
-        line = line[:-1]
-    cells, current, i = [], [], 0
-    while i < len(line):
-        if line[i] == "\\" and i + 1 < len(line) and line[i + 1] == "|":
-            current.append("|")  # GFM: an escaped bar is literal, in code spans too
-            i += 2
-            continue
-        if line[i] == "|":
-            cells.append("".join(current).strip())
-            current = []
-        else:
-            current.append(line[i])
-        i += 1
-    cells.append("".join(current).strip())
-    return cells
-
-
-def _inline(text: str, resolve: Callable[[str], str]) -> str:
-    """Inline Markdown (code, images, links, bold, italics, escapes) to HTML."""
-    out = []
-    position = 0
-    for match in _CODE_SPAN.finditer(text):
-        out.append(_inline_plain(text[position : match.start()], resolve))
-        out.append(f"<code>{html.escape(match.group(2).strip(), quote=False)}</code>")
-        position = match.end()
-    out.append(_inline_plain(text[position:], resolve))
-    return "".join(out)
-
-
-def _inline_plain(text: str, resolve: Callable[[str], str]) -> str:
-    # Backslash escapes become placeholders so the patterns below do not see them.
-    escaped: list[str] = []
-
-    def hide(match: re.Match[str]) -> str:
-        escaped.append(match.group(1))
-        return f"\x00{len(escaped) - 1}\x00"
-
-    text = re.sub(r"\\([" + re.escape(_ESCAPABLE) + "])", hide, text)
-    text = html.escape(text, quote=False)
-
-    def image(match: re.Match[str]) -> str:
-        src = html.escape(resolve(html.unescape(match.group(2))), quote=True)
-        alt = html.escape(html.unescape(match.group(1)), quote=True)
-        return f'<img src="{src}" alt="{alt}">'
-
-    def link(match: re.Match[str]) -> str:
-        target = html.unescape(match.group(2))
-        resolved = resolve(target)
-        href = html.escape(resolved, quote=True)
-        extra = ""
-        if resolved != target:  # an embedded file: keep its name for "save as"
-            extra = f' download="{html.escape(target, quote=True)}"'
-        return f'<a href="{href}"{extra}>{match.group(1)}</a>'
-
-    text = _IMAGE.sub(image, text)
-    text = _LINK.sub(link, text)
-    text = _BOLD.sub(r"<strong>\1</strong>", text)
-    text = _ITALIC.sub(r"<em>\1</em>", text)
-    return re.sub(
-        "\x00(\\d+)\x00", lambda m: html.escape(escaped[int(m.group(1))], quote=False), text
-    )
-
-
-def _table_row(
-    cells: list[str], tag: str, align: list[str], width: int, resolve: Callable[[str], str]
-) -> str:
-    """One ``<tr>`` of ``width`` cells (missing cells empty, extra cells dropped, as GFM)."""
-    cells = (cells + [""] * width)[:width]
-    return (
-        "<tr>"
-        + "".join(f"<{tag}{align[j]}>{_inline(c, resolve)}</{tag}>" for j, c in enumerate(cells))
-        + "</tr>"
-    )
-
-
-def _slug(text: str, used: dict[str, int]) -> str:
-    slug = re.sub(r"[^\w\- ]", "", text.lower()).strip().replace(" ", "-") or "section"
-    count = used.get(slug, 0)
-    used[slug] = count + 1
-    return slug if count == 0 else f"{slug}-{count}"
+    parser.core.ruler.push("resolve_targets", resolve_targets)
+    return parser
 
 
 def markdown_to_html(text: str, *, resolve: Callable[[str], str] | None = None) -> str:
-    """Convert the Markdown subset the report emits to an HTML fragment.
+    """Convert Markdown (CommonMark with pipe tables) to an HTML fragment.
 
-    Supported: ATX headings (``#`` to ``######``), paragraphs, pipe tables (with ``:``
-    alignment), fenced code blocks (three backticks or tildes), bullet and numbered
-    lists (one level), images, links, inline code, ``**bold**``, ``*italics*`` and
-    backslash escapes. Anything else is shown as text (HTML in the input is escaped).
+    Rendered by markdown-it-py. HTML in the input is escaped, not passed through.
 
     Parameters
     ----------
     text : str
         Markdown.
     resolve : callable, optional
-        Maps an image or link target to the URL to use (e.g. a ``data:`` URI).
+        Maps an image or link target to the URL to use (e.g. a ``data:`` URI); a link
+        whose target it changes also gets a ``download`` attribute with the old target.
 
     Returns
     -------
@@ -627,110 +507,11 @@ def markdown_to_html(text: str, *, resolve: Callable[[str], str] | None = None) 
     Examples
     --------
     >>> from lqgfourier.reporting import markdown_to_html
-    >>> print(markdown_to_html("# Title\\n\\n| a | b |\\n|---|--:|\\n| 1 | `x` |"))
-    <h1 id="title">Title</h1>
-    <table>
-    <thead><tr><th>a</th><th style="text-align:right">b</th></tr></thead>
-    <tbody>
-    <tr><td>1</td><td style="text-align:right"><code>x</code></td></tr>
-    </tbody>
-    </table>
+    >>> print(markdown_to_html("Residual of **PFC** in `nm`: ![map](map.png)"))
+    <p>Residual of <strong>PFC</strong> in <code>nm</code>: <img src="map.png" alt="map" /></p>
+    <BLANKLINE>
     """
-    resolve = resolve or (lambda src: src)
-    lines = text.splitlines()
-    out: list[str] = []
-    paragraph: list[str] = []
-    used: dict[str, int] = {}
-
-    def flush() -> None:
-        if paragraph:
-            out.append("<p>" + _inline(" ".join(paragraph), resolve) + "</p>")
-            paragraph.clear()
-
-    i = 0
-    while i < len(lines):
-        line = lines[i]
-        stripped = line.strip()
-        fence = _FENCE.match(stripped)
-        if fence:
-            flush()
-            marker, language = fence.groups()
-            body = []
-            i += 1
-            while i < len(lines) and lines[i].strip() != marker:
-                body.append(lines[i])
-                i += 1
-            i += 1  # the closing fence (or the end of the text)
-            cls = f' class="language-{html.escape(language)}"' if language else ""
-            out.append(
-                f"<pre><code{cls}>" + html.escape("\n".join(body), quote=False) + "</code></pre>"
-            )
-            continue
-        if not stripped:
-            flush()
-            i += 1
-            continue
-        heading = _HEADING.match(stripped)
-        if heading:
-            flush()
-            level = len(heading.group(1))
-            content = heading.group(2)
-            anchor = _slug(re.sub(r"[`*]", "", content), used)
-            out.append(f'<h{level} id="{anchor}">{_inline(content, resolve)}</h{level}>')
-            i += 1
-            continue
-        if (
-            stripped.startswith("|")
-            and i + 1 < len(lines)
-            and _TABLE_RULE.match(lines[i + 1].strip())
-        ):
-            flush()
-            header = _split_row(stripped)
-            rules = _split_row(lines[i + 1])
-            align = []
-            for rule in rules:
-                rule = rule.strip()
-                if rule.startswith(":") and rule.endswith(":"):
-                    align.append(' style="text-align:center"')
-                elif rule.endswith(":"):
-                    align.append(' style="text-align:right"')
-                elif rule.startswith(":"):
-                    align.append(' style="text-align:left"')
-                else:
-                    align.append("")
-            align += [""] * (len(header) - len(align))
-
-            head = _table_row(header, "th", align, len(header), resolve)
-            table = ["<table>", "<thead>" + head + "</thead>", "<tbody>"]
-            i += 2
-            while i < len(lines) and lines[i].strip().startswith("|"):
-                table.append(_table_row(_split_row(lines[i]), "td", align, len(header), resolve))
-                i += 1
-            table += ["</tbody>", "</table>"]
-            out.append("\n".join(table))
-            continue
-        bullet, numbered = _BULLET.match(line), _NUMBERED.match(line)
-        if bullet or numbered:
-            flush()
-            pattern = _BULLET if bullet else _NUMBERED
-            tag = "ul" if bullet else "ol"
-            items: list[list[str]] = []
-            while i < len(lines) and lines[i].strip():
-                item = pattern.match(lines[i])
-                if item:
-                    items.append([item.group(1)])
-                elif lines[i].startswith((" ", "\t")) and items:
-                    items[-1].append(lines[i].strip())  # a continuation line
-                else:
-                    break
-                i += 1
-            listed = "".join(f"<li>{_inline(' '.join(item), resolve)}</li>" for item in items)
-            out.append(f"<{tag}>{listed}</{tag}>")
-            continue
-        paragraph.append(stripped)
-        i += 1
-    flush()
-    return "\n".join(out)
+    return _markdown_parser(resolve or (lambda target: target)).render(str(text))
 
 
 _STYLE = """

@@ -9,7 +9,7 @@ from .keck import (
     keck_directory,
     load_keck,
 )
-from .pseudo_open_loop import pseudo_open_loop
+from .reconstruction import pseudo_open_loop
 
 __all__ = [
     "KECK_DIR_ENV",

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..core.data import Modes
 from ..core.validation import check_positive
-from .pseudo_open_loop import pseudo_open_loop
+from .reconstruction import pseudo_open_loop
 
 __all__ = [
     "KECK_DIR_ENV",
@@ -66,7 +66,7 @@ _KECK_FILES = {"open_loop": "OpenLoop", "residual": "Centroid", "commands": "Com
 
 
 def _default_keck_candidates() -> list[Path]:
-    repo = Path(__file__).resolve().parents[2]  # src/lqgfourier/telemetry.py -> repository
+    repo = Path(__file__).resolve().parents[3]  # src/lqgfourier/telemetry/keck.py -> repository
     candidates = [
         repo.parent / "shared" / "data" / "keck_tt",
         Path.cwd().parent / "shared" / "data" / "keck_tt",

@@ -12,10 +12,13 @@ from .fourier import (
     reconstruct,
     wind_frequency_hz,
 )
+from .grid import GridName, ModeGrid
 
 __all__ = [
     "EDGE_METHODS",
     "EdgeTransform",
+    "GridName",
+    "ModeGrid",
     "conjugate_mode",
     "decompose",
     "edge_transform",

@@ -1,5 +1,11 @@
-"""Pupil-edge handling: embed the pupil in a padded periodic grid and extend the phase
-outside it.
+"""Pupil-edge handling for PFC: embed the pupil in a padded periodic grid, extend the phase
+outside it smoothly, and transform to Fourier coefficients and back.
+
+The extension (discrete harmonic or biharmonic interpolant, solved exactly with a
+precomputed boundary-band matrix) is derived on the theory page, docs/theory.rst.
+Coefficients use numpy's ``rfft2`` layout ``coeffs[..., l % P, k]`` with ``k`` in
+``[0, P/2]`` (see the conventions page, docs/conventions.rst); the screen occupies
+``[0:n, 0:n]`` of the padded grid.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ import numpy as np
 import scipy.fft
 
 from ..core.validation import check_positive
+from .grid import ModeGrid
 
 __all__ = ["EDGE_METHODS", "EdgeTransform", "edge_transform", "extend"]
 
@@ -84,6 +91,16 @@ class EdgeTransform:
     _reach: int = field(repr=False)
 
     @property
+    def mode_grid(self) -> ModeGrid:
+        """The coefficients' grid and the screens' (see :class:`ModeGrid`)."""
+        return ModeGrid(
+            n=self.n,
+            diameter_m=self.n * self.pixel_scale_m,
+            size=self.size,
+            grid_diameter_m=self.grid_diameter_m,
+        )
+
+    @property
     def grid_diameter_m(self) -> float:
         """Side of the periodic grid in metres: the ``D`` of ``nu = -(k vx + l vy) / D``."""
         return self.size * self.pixel_scale_m
@@ -154,10 +171,9 @@ class EdgeTransform:
 
         :meth:`forward` computes them itself; a caller transforming many frames in small
         chunks can compute them once for a large block (one matrix product) and pass them
-        in. OpenBLAS runs products of this size on two threads, and under load those
-        threads stall for milliseconds (measured: median 4 us but 90th percentile 2.3 ms
-        per frame for 32-frame products); large blocks amortise the stalls, and single
-        frames use a matrix-vector product that stays on one thread.
+        in: multi-threaded BLAS products of this size stall under load, and large blocks
+        amortise the stalls (single frames use a matrix-vector product that stays on one
+        thread).
 
         Parameters
         ----------
@@ -168,6 +184,11 @@ class EdgeTransform:
         -------
         ndarray, shape ``(T, |B| + 1)`` or ``(|B| + 1,)``
             Band sources and mean of the extension, in the transform's float type.
+
+        Raises
+        ------
+        ValueError
+            If the frames are not ``(n, n)``.
         """
         phase, single = self._frames(phase)
         values = phase.reshape(phase.shape[0], -1)[:, self._pupil_flat]
@@ -202,6 +223,11 @@ class EdgeTransform:
         coeffs : ndarray, shape (T, P, P // 2 + 1) or (P, P // 2 + 1)
             ``rfft2`` of the extended ``P x P`` screen (numpy's sign), in nm; complex128
             (complex64 for a float32 transform).
+
+        Raises
+        ------
+        ValueError
+            If the frames are not ``(n, n)``.
         """
         phase, single = self._frames(phase)
         if self.method == "masked":
@@ -248,6 +274,11 @@ class EdgeTransform:
         -------
         phase : ndarray, shape (T, n, n) or (n, n)
             In the transform's float type.
+
+        Raises
+        ------
+        ValueError
+            If ``coeffs`` does not end in :attr:`coeff_shape`.
         """
         coeffs = np.asarray(coeffs)
         if coeffs.shape[-2:] != self.coeff_shape:
@@ -283,8 +314,9 @@ def edge_transform(
     diameter : float
         Side of the ``n x n`` screen in metres.
     method : {"harmonic", "biharmonic", "masked"}, optional
-        Smooth extension outside the pupil (see the module docstring), or the plain
-        masked FFT on the ``n x n`` grid.
+        Smooth extension outside the pupil (``Delta u = 0`` or ``Delta^2 u = 0`` outside
+        it; see the theory page, docs/theory.rst), or the plain masked FFT on the
+        ``n x n`` grid.
     pad_factor : float, optional
         Side of the periodic grid over ``n`` (default 2: 96 x 96 for 48 x 48 screens);
         ignored for ``"masked"``. Rounded to an even size.
@@ -295,6 +327,19 @@ def edge_transform(
     Returns
     -------
     EdgeTransform
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``method`` or ``dtype``, a pupil that is not square or is empty, a
+        pupil without edge pixels (use ``"masked"``), or a ``pad_factor`` that leaves no
+        room outside the screen.
+
+    References
+    ----------
+    .. [Poyneer2005] L. A. Poyneer, J.-P. Veran, "Optimal modal Fourier-transform
+       wavefront control", JOSA A 22, 1515 (2005) (the boundary problem of FT-based
+       reconstruction).
 
     Examples
     --------
@@ -422,6 +467,17 @@ def extend(phase: np.ndarray, transform: EdgeTransform) -> np.ndarray:
     -------
     ndarray, float64, shape (T, P, P) or (P, P)
         Equal to ``phase`` on the pupil (at ``[0:n, 0:n]``) and smooth elsewhere.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> pupil = lf.circular_mask(16, 2.0, grid_diameter_m=2.0)
+    >>> tr = lf.transforms.edge_transform(pupil, diameter=2.0)
+    >>> phase = np.random.default_rng(0).normal(size=(16, 16))
+    >>> u = lf.transforms.extend(phase, tr)
+    >>> u.shape, bool(np.allclose(u[:16, :16][pupil], phase[pupil]))
+    ((32, 32), True)
     """
     coeffs = transform.forward(phase)
     return scipy.fft.irfft2(coeffs, s=(transform.size, transform.size))

@@ -1,4 +1,6 @@
-"""Spatial Fourier modes of phase screens (numpy's ``fft2`` sign, ``docs/conventions.rst``)."""
+"""Spatial Fourier modes of phase screens, with numpy's ``fft2`` sign (see the conventions
+page, docs/conventions.rst).
+"""
 
 from __future__ import annotations
 
@@ -25,6 +27,20 @@ __all__ = [
 def mode_index(n: int) -> np.ndarray:
     """Integer mode indices in numpy's FFT order, ``[0, 1, ..., N/2 - 1, -N/2, ..., -1]``.
 
+    Parameters
+    ----------
+    n : int
+        Side of the grid in pixels.
+
+    Returns
+    -------
+    index : ndarray of int, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        If ``n < 1``.
+
     Examples
     --------
     >>> import lqgfourier as lf
@@ -38,8 +54,23 @@ def mode_index(n: int) -> np.ndarray:
 def mode_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Mode indices ``(k, l)`` of every FFT cell, each of shape ``(n, n)``.
 
-    ``k[row, col]`` is the x frequency and ``l[row, col]`` the y frequency of
-    ``coeffs[..., row, col]``.
+    Parameters
+    ----------
+    n : int
+        Side of the grid in pixels.
+
+    Returns
+    -------
+    k, l : ndarray of int, shape (n, n)
+        ``k[row, col]`` is the x frequency and ``l[row, col]`` the y frequency of
+        ``coeffs[..., row, col]``, in cycles across the grid.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> k, l = lf.transforms.mode_grid(4)
+    >>> int(k[0, 3]), int(l[3, 0])
+    (-1, -1)
     """
     index = mode_index(n)
     k, l = np.meshgrid(index, index, indexing="xy")
@@ -49,10 +80,27 @@ def mode_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
 def fft_position(k: int, l: int, n: int) -> tuple[int, int]:
     """Array position ``(row, col) = (l % n, k % n)`` of mode ``(k, l)``.
 
+    Parameters
+    ----------
+    k, l : int
+        Mode indices in ``[-n/2, n/2)`` (x and y frequency).
+    n : int
+        Side of the grid in pixels.
+
+    Returns
+    -------
+    row, col : int
+
     Raises
     ------
     ValueError
         If ``k`` or ``l`` lies outside ``[-n/2, n/2)``.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> lf.transforms.fft_position(3, -5, 48)
+    (43, 3)
     """
     n = check_int(n, "n", minimum=1)
     lo, hi = -(n // 2), (n + 1) // 2
@@ -64,7 +112,31 @@ def fft_position(k: int, l: int, n: int) -> tuple[int, int]:
 
 
 def conjugate_mode(k: int, l: int, n: int) -> tuple[int, int]:
-    """The mode ``(-k, -l)`` wrapped into ``[-n/2, n/2)``; its coefficient is ``conj(c[k, l])``."""
+    """The mode ``(-k, -l)`` wrapped into ``[-n/2, n/2)``; its coefficient is ``conj(c[k, l])``.
+
+    Parameters
+    ----------
+    k, l : int
+        Mode indices in ``[-n/2, n/2)``.
+    n : int
+        Side of the grid in pixels.
+
+    Returns
+    -------
+    k, l : int
+        The conjugate partner.
+
+    Raises
+    ------
+    ValueError
+        If ``k`` or ``l`` lies outside ``[-n/2, n/2)``.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> lf.transforms.conjugate_mode(3, -8, 16)  # -(-8) = 8 wraps to -8
+    (-3, -8)
+    """
     fft_position(k, l, n)
     index = mode_index(n)
     return int(index[-k % n]), int(index[-l % n])
@@ -75,6 +147,15 @@ def hermitian_half(n: int) -> np.ndarray:
 
     Self-conjugate modes (``k`` and ``l`` each 0 or ``-n/2``) are included once, so the
     mask has ``n**2 // 2 + 2`` cells for even ``n`` (``(n**2 + 1) // 2`` for odd ``n``).
+
+    Parameters
+    ----------
+    n : int
+        Side of the grid in pixels.
+
+    Returns
+    -------
+    mask : ndarray of bool, shape (n, n)
 
     Examples
     --------
@@ -107,6 +188,11 @@ def decompose(
     -------
     coeffs : ndarray, shape (..., n, n), complex
         ``coeffs[..., l % n, k % n] = sum phi exp(-2 pi i (k x + l y) / n)`` in nm.
+
+    Raises
+    ------
+    ValueError
+        If the frames are not square or ``pupil`` has another shape.
 
     Examples
     --------
@@ -148,6 +234,14 @@ def reconstruct(coeffs: np.ndarray, pupil: np.ndarray | None = None) -> np.ndarr
     -------
     phase : ndarray, shape (..., n, n), float
         Screens in nm.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> phi = np.random.default_rng(0).normal(size=(8, 8))
+    >>> bool(np.allclose(lf.transforms.reconstruct(lf.transforms.decompose(phi)), phi))
+    True
     """
     phase = np.fft.ifft2(coeffs).real
     if pupil is not None:
@@ -160,8 +254,28 @@ def wind_frequency_hz(
 ) -> np.ndarray:
     """Temporal frequency in Hz at which a layer ``(vx, vy)`` m/s puts mode ``(k, l)``.
 
-    ``nu = -(k vx + l vy) / diameter`` with DESIGN.md's wind sign (the layer moves the
-    turbulence towards +x/+y) and the numpy FFT sign of :func:`decompose`.
+    ``nu = -(k vx + l vy) / diameter``, with the wind sign (the layer moves the turbulence
+    towards +x/+y) and the numpy FFT sign of :func:`decompose` (see the conventions page,
+    docs/conventions.rst).
+
+    Parameters
+    ----------
+    k, l : int or ndarray of int
+        Mode indices (x and y frequency), broadcast together.
+    vx, vy : float
+        Layer velocity in m/s.
+    diameter : float
+        Side of the grid in metres.
+
+    Returns
+    -------
+    nu : ndarray
+        Frequency in Hz, shaped like ``k`` and ``l`` broadcast.
+
+    Raises
+    ------
+    ValueError
+        If ``diameter <= 0``.
 
     Examples
     --------
@@ -194,6 +308,19 @@ def fourier_modes(
     -------
     Modes
         Complex ``values[t, j] = c[k_j, l_j](t)`` in nm, named ``"(k, l)"``.
+
+    Raises
+    ------
+    ValueError
+        If ``modes`` is empty or holds a mode outside the grid.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> s = lf.Screens(np.zeros((10, 8, 8)), dt=1e-3, diameter=8.0)
+    >>> lf.transforms.fourier_modes(s, [(1, 0), (0, -2)]).names
+    ('(1, 0)', '(0, -2)')
     """
     modes = [(int(k), int(l)) for k, l in modes]
     if not modes:

@@ -1,19 +1,22 @@
-"""A bank of steady-state Kalman predictors, one per mode, run vectorised over modes."""
+"""A bank of steady-state Kalman predictors, one per mode, run vectorised over modes.
+
+:class:`FilterBank` holds the complex steady-state filters of the reduced models of all
+modes; a series runs in the filters' modal form (each mode's closed-loop matrix
+diagonalised once, so the recursion splits into first-order recursions), described on the
+theory page, docs/theory.rst. :func:`run_model` runs any :class:`StateSpaceModel` straight
+from its matrices, as a slow reference.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.validation import check_int
 from .gains import model_gain, steady_state_gains
 from .models import LayerModel, StateSpaceModel
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["FilterBank", "FilterRun", "bank_from_gains", "filter_bank", "run_model"]
 
@@ -27,8 +30,7 @@ _ZERO_EIGENVALUE = 1e-12
 
 
 # Bytes of the (frames, states) recursion block of run(): it must stay in the L2 cache,
-# the recursion is memory-bound (1024-frame blocks ran 4x slower than 16-frame ones for
-# 2632 states, measured).
+# the recursion is memory-bound (large blocks ran several times slower).
 _BLOCK_BYTES = 2**19
 
 
@@ -88,7 +90,7 @@ class FilterBank:
         return np.zeros(self.alpha.shape, dtype=complex)
 
     def step(self, state: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """One measurement update of every mode, in place; returns the predictions.
+        """One measurement update of every mode, in place.
 
         Parameters
         ----------
@@ -114,9 +116,29 @@ class FilterBank:
         scale: np.ndarray | None = None,
         dtype: type | np.dtype = np.complex128,
     ) -> FilterRun:
-        """Begin filtering a series that arrives in chunks (:class:`FilterRun`).
+        """Begin filtering a series that arrives in chunks.
 
-        Parameters are those of :meth:`run`; ``state`` is copied, not updated.
+        Parameters
+        ----------
+        state : ndarray, complex, shape (M, L), optional
+            Initial filtered state (default zero); copied, not updated.
+        scale : ndarray, shape (M,), optional
+            Per-mode factor applied to the measurements first.
+        dtype : {numpy.complex128, numpy.complex64}, optional
+            Arithmetic of the recursion, as in :meth:`run`.
+
+        Returns
+        -------
+        FilterRun
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from lqgfourier.kalman import filter_bank, layer_model
+        >>> bank = filter_bank([layer_model([0.9], [1.0], dt=1e-3)], lag=1)
+        >>> run = bank.start()
+        >>> run.advance(np.ones((2, 1))).real.round(6).ravel().tolist()
+        [0.9, 0.9]
         """
         return FilterRun(self, state, scale=scale, dtype=dtype)
 
@@ -128,7 +150,7 @@ class FilterBank:
         scale: np.ndarray | None = None,
         dtype: type | np.dtype = np.complex128,
     ) -> np.ndarray:
-        """Filter a whole series; returns the prediction after every frame.
+        """Filter a whole series, with the prediction after every frame.
 
         Parameters
         ----------
@@ -163,6 +185,22 @@ class FilterRun:
     frame. Keeping the modal state between chunks lets a caller interleave the filter
     with other per-chunk work (the screen transforms of PFC) without converting the
     state back and forth.
+
+    Parameters
+    ----------
+    bank : FilterBank
+        The filters.
+    state : ndarray, complex, shape (M, L), optional
+        Initial filtered state (default zero); copied, not updated.
+    scale : ndarray, shape (M,), optional
+        Per-mode factor applied to the measurements first.
+    dtype : {numpy.complex128, numpy.complex64}, optional
+        Arithmetic of the recursion.
+
+    Raises
+    ------
+    ValueError
+        For another ``dtype``, or a ``state`` or ``scale`` of the wrong shape.
     """
 
     def __init__(
@@ -201,7 +239,23 @@ class FilterRun:
         self._tmp = np.empty(rows.size, dtype=dtype)
 
     def advance(self, y: np.ndarray) -> np.ndarray:
-        """Filter the next frames ``y`` (T, M); returns their predictions (T, M)."""
+        """Filter the next frames.
+
+        Parameters
+        ----------
+        y : ndarray, shape (T, M)
+            Measurements, real or complex.
+
+        Returns
+        -------
+        ndarray, shape (T, M)
+            ``out[t] = phi(t + lag | t)``, of the run's ``dtype``.
+
+        Raises
+        ------
+        ValueError
+            If ``y`` is not ``(T, M)``.
+        """
         bank = self.bank
         y = np.asarray(y)
         m = bank.n_modes
@@ -274,7 +328,7 @@ def filter_bank(models: Sequence[LayerModel], *, lag: int = 2) -> FilterBank:
     """Steady-state filters of many modes' reduced models, ready for :meth:`FilterBank.run`.
 
     The gains come from the vectorised DARE solver
-    :func:`lqgfourier.statespace.steady_state_gains`.
+    :func:`lqgfourier.kalman.steady_state_gains`.
 
     Parameters
     ----------
@@ -286,6 +340,11 @@ def filter_bank(models: Sequence[LayerModel], *, lag: int = 2) -> FilterBank:
     Returns
     -------
     FilterBank
+
+    Raises
+    ------
+    ValueError
+        If ``models`` is empty or ``lag < 1``.
 
     Examples
     --------
@@ -326,6 +385,19 @@ def bank_from_gains(alpha: np.ndarray, gain: np.ndarray, *, lag: int) -> FilterB
     Returns
     -------
     FilterBank
+
+    Raises
+    ------
+    ValueError
+        If the arrays are not ``(M, L)`` of one shape, or ``lag < 1``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.kalman import bank_from_gains
+    >>> bank = bank_from_gains(np.array([[0.9]]), np.array([[1.0]]), lag=1)
+    >>> bank.run(np.ones((2, 1))).real.round(6).ravel().tolist()
+    [0.9, 0.9]
     """
     lag = check_int(lag, "lag", minimum=1)
     alpha = np.asarray(alpha, dtype=complex)
@@ -405,17 +477,26 @@ def run_model(
     Parameters
     ----------
     model : StateSpaceModel
+        The model (:func:`reduced_model` or :func:`study_model`).
     y : ndarray, shape (T,)
         Measurements (for the study model, ``y(t) = phi(t-1) - d(t-1) + v``).
     commands : ndarray, shape (T,), optional
         Known inputs ``d(t)`` (DM commands, study model); zero by default.
-    method : {"scipy", "control"}
-        DARE solver (see :func:`lqgfourier.statespace.steady_state_gain`).
+    method : {"scipy", "control"}, optional
+        DARE solver (see :func:`lqgfourier.kalman.steady_state_gain`).
 
     Returns
     -------
     ndarray, complex, shape (T,)
         ``out[t] = H x(t|t)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.kalman import layer_model, reduced_model, run_model
+    >>> m = reduced_model(layer_model([0.9], [1.0], dt=1e-3), lag=1)
+    >>> run_model(m, np.ones(2)).real.round(6).tolist()  # K = 1: 0.9 * y
+    [0.9, 0.9]
     """
     y = np.asarray(y)
     d = np.zeros(y.shape[0]) if commands is None else np.asarray(commands)

@@ -55,7 +55,8 @@ def _build_atmosphere(
                 grid,
                 cn2_total * weight,
                 L0=L0,
-                # hcipy moves the content towards -velocity: flip to DESIGN.md's sign.
+                # hcipy moves the content towards -velocity: flip to the package's wind sign
+                # (the conventions page, docs/conventions.rst).
                 velocity=np.array([-layer.vx, -layer.vy]),
                 height=layer.height_m,
                 use_interpolation=True,
@@ -135,6 +136,13 @@ def simulate(
     ------
     ValueError
         For an unknown profile, a non-finite ``L0`` or other bad parameters.
+
+    References
+    ----------
+    .. [Fowler2022] J. Fowler, M. van Kooten, R. Jensen-Clem, "Battle of the predictive
+       wavefront controls", Proc. SPIE 12185 (2022).
+    .. [Neyman2004] C. Neyman, "Atmospheric parameters for Mauna Kea", Keck AO note 303
+       (2004).
 
     Examples
     --------

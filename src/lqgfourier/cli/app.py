@@ -58,7 +58,18 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser, one subparser per registered :class:`Subcommand`."""
+    """The full argument parser, one subparser per registered :class:`Subcommand`.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+
+    Examples
+    --------
+    >>> from lqgfourier.cli import build_parser
+    >>> build_parser().parse_args(["replay", "runs/a.npy"]).command
+    'replay'
+    """
     common = _Parser(add_help=False)
     common.add_argument(
         "--debug",

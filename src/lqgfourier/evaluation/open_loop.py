@@ -86,7 +86,7 @@ class ReplayResult:
         Free-form provenance (mask size, tip/tilt removal, predictor parameters).
     columns : dict of str to dict of str to float or str
         Extra table columns, ``columns[header][predictor] = value`` (e.g. the gap to a
-        prediction bound, :func:`~lqgfourier.bounds.bound_columns`); a predictor without a
+        prediction bound, :func:`~lqgfourier.bound_columns`); a predictor without a
         value shows an empty cell. Add them with :meth:`with_columns`.
     """
 
@@ -141,7 +141,17 @@ class ReplayResult:
         raise KeyError(f"no predictor named {name!r}; have {self.names}")
 
     def table(self, *, digits: int = 3) -> str:
-        """The summary as a Markdown table."""
+        """The summary as a Markdown table.
+
+        Parameters
+        ----------
+        digits : int, optional
+            Significant digits of the RMS values.
+
+        Returns
+        -------
+        str
+        """
         unit = self.unit
         header = [
             "predictor",
@@ -172,7 +182,22 @@ class ReplayResult:
         return self.table()
 
     def with_columns(self, columns: Mapping[str, Mapping[str, float | str]]) -> ReplayResult:
-        """A copy with extra table columns ``columns[header][predictor] = value`` added."""
+        """A copy with extra table columns added.
+
+        Parameters
+        ----------
+        columns : mapping of str to mapping of str to float or str
+            ``columns[header][predictor] = value``; a header already present is replaced.
+
+        Returns
+        -------
+        ReplayResult
+
+        Raises
+        ------
+        ValueError
+            If a column names a predictor that is not in the result.
+        """
         merged = {header: dict(values) for header, values in self.columns.items()}
         for header, values in columns.items():
             unknown = set(values) - set(self.rms_nm)
@@ -185,7 +210,18 @@ class ReplayResult:
         return dataclasses.replace(self, columns=merged)
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the summary, one row per predictor; returns the path."""
+        """Write the summary as CSV, one row per predictor.
+
+        Parameters
+        ----------
+        path : str or path-like
+            Destination file (replaced if it exists).
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
         path = Path(path)
         fields = list(ReplaySummary.__dataclass_fields__)
         with path.open("w", newline="") as handle:
@@ -230,7 +266,18 @@ class ReplayResult:
         }
 
     def to_json(self, path: str | Path) -> Path:
-        """Write :meth:`to_dict` as JSON; returns the path."""
+        """Write :meth:`to_dict` as JSON.
+
+        Parameters
+        ----------
+        path : str or path-like
+            Destination file (replaced if it exists).
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
         path = Path(path)
         path.write_text(json.dumps(self.to_dict(), indent=2, default=str))
         return path
@@ -273,8 +320,38 @@ def score(
 ) -> ReplayResult:
     """Score given predictions against the truth (the second half of :func:`replay`).
 
-    Parameters are those of :func:`replay`; ``predictions`` maps a name to an array
-    shaped like ``truth.array`` (NaN where there is no estimate).
+    Parameters
+    ----------
+    truth : Screens or Modes
+        The test data the residuals are taken against.
+    predictions : mapping of str to ndarray
+        Predictions by name, each shaped like ``truth.array`` (NaN where there is no
+        estimate).
+    eval_mask, remove_tiptilt, wavelength_nm, keep_residuals, common_frames
+        As in :func:`replay`.
+    baseline : str or None, optional
+        Name the ``ratio`` column refers to (no ``"auto"`` here).
+    info : mapping, optional
+        Provenance merged into :attr:`ReplayResult.info`.
+
+    Returns
+    -------
+    ReplayResult
+
+    Raises
+    ------
+    ValueError
+        For no predictions, an unknown ``baseline``, a prediction of the wrong shape, or
+        an ``eval_mask`` that does not fit (or is given for Modes).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> truth = lf.Modes(np.ones((3, 2)), dt=1e-3)
+    >>> res = lf.score(truth, {"zero": np.zeros((3, 2))})
+    >>> res.rms_nm["zero"].tolist()
+    [1.0, 1.0, 1.0]
     """
     wavelength_nm = check_positive(wavelength_nm, "wavelength_nm")
     if not predictions:
@@ -368,6 +445,11 @@ def replay(
     Returns
     -------
     ReplayResult
+
+    Raises
+    ------
+    ValueError
+        For ``measurements`` that do not match ``test``, or as :func:`score`.
 
     Examples
     --------

@@ -5,15 +5,12 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .spec import METRICS
 from .sweep import SweepResult, _predictor_names, read_sweep_csv
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["SweepCurve", "sweep_curves"]
 
@@ -87,6 +84,12 @@ def sweep_curves(
     Returns
     -------
     tuple of SweepCurve
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``metric``, an ``x`` that is not a column, or predictors not in the
+        sweep.
 
     Examples
     --------
