@@ -140,7 +140,11 @@ def format_rst(results: list[tuple[str, BenchResult]], preamble: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
-    parser.add_argument("--only", nargs="*", help="run only these modules (bench_NAME.py)")
+    parser.add_argument(
+        "--only",
+        nargs="*",
+        help="run only these modules (bench_NAME.py), space- or comma-separated",
+    )
     parser.add_argument(
         "--out",
         type=Path,
@@ -151,7 +155,11 @@ def main(argv: list[str] | None = None) -> int:
 
     modules = sorted(HERE.glob("bench_*.py"))
     if args.only:
-        modules = [m for m in modules if m.stem.removeprefix("bench_") in args.only]
+        wanted = {name for item in args.only for name in item.split(",") if name}
+        unknown = wanted - {m.stem.removeprefix("bench_") for m in modules}
+        if unknown:
+            parser.error(f"--only: no benchmark module named {', '.join(sorted(unknown))}")
+        modules = [m for m in modules if m.stem.removeprefix("bench_") in wanted]
     results: list[tuple[str, BenchResult]] = []
     failed = []
     durations = []
