@@ -180,3 +180,23 @@ def test_no_module_is_shadowed_by_a_name_of_its_package():
         if exported and not isinstance(getattr(parent, leaf), type(lf)):
             clashes.append(name)
     assert clashes == []
+
+
+def test_the_organisation_page_shows_every_module():
+    import re
+
+    page = (SRC.parents[1] / "docs" / "organisation.rst").read_text()
+    listed, folder = set(), ""
+    for line in page.splitlines():
+        entry = re.search(r"[├└]── (\S+)", line)
+        if entry is None:
+            continue
+        if entry.group(1).endswith("/"):
+            folder = entry.group(1).rstrip("/")
+        elif line.startswith("   │") or line.startswith("       "):
+            listed.add(f"{folder}/{entry.group(1)}")
+        else:
+            listed.add(entry.group(1))
+    files = {str(path.relative_to(SRC)) for path in MODULES.values() if path.name != "__init__.py"}
+    assert sorted(files - listed) == [], "add these modules to docs/organisation.rst's tree"
+    assert sorted(listed - files - {"__init__.py"}) == [], "the page lists modules that are gone"
