@@ -203,7 +203,9 @@ def test_screens_round_trip_memmapped(tmp_path: Path, screens: lf.Screens) -> No
     assert isinstance(back, lf.Screens)
     # Screens keeps an ndarray view of the read-only map: nothing is copied into RAM.
     assert not back.phase.flags.owndata and not back.phase.flags.writeable
-    assert load_dataset(path, mmap=False).phase.flags.writeable
+    # Loaded into RAM, the frames are the data set's own: read-only too, and not copied.
+    in_ram = load_dataset(path, mmap=False).phase
+    assert not in_ram.flags.writeable and in_ram.base is not None and in_ram.base.flags.owndata
     np.testing.assert_array_equal(back.phase, screens.phase)
     assert back.phase.dtype == np.float32
     assert (back.dt, back.diameter) == (screens.dt, screens.diameter)
@@ -297,12 +299,26 @@ def test_interrupted_save_leaves_no_stale_pairing(
     def fail(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(io_module, "file_sha256", fail)  # dies after the frames are replaced
+    # Dies once the new frames are complete, just before they would replace the old ones.
+    monkeypatch.setattr(io_module, "file_sha256", fail)
     with pytest.raises(KeyboardInterrupt):
         save_dataset(screens, path)
     monkeypatch.undo()
-    # The new frames are in place but the old (modes) sidecar was removed first, so the
-    # pair cannot be misread as the old data set.
+    # Nothing was replaced: the old (modes) pair is whole and passes its checksum.
+    back = load_dataset(path, verify=True)
+    assert isinstance(back, lf.Modes)
+    np.testing.assert_array_equal(back.values, modes.values)
+    assert _leftovers(tmp_path) == []
+
+    # Dies after the frames are replaced, before the new sidecar is written: the old
+    # sidecar is gone already, so the pair cannot be misread as the old data set.
+    def fail_json(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(io_module, "atomic_write_json", fail_json)
+    with pytest.raises(KeyboardInterrupt):
+        save_dataset(screens, path)
+    monkeypatch.undo()
     with pytest.raises(FileNotFoundError, match="no sidecar"):
         load_dataset(path)
     assert _leftovers(tmp_path) == []

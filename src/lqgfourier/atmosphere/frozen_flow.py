@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import numbers
+import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,10 +16,18 @@ import numpy as np
 from .. import io as lfio
 from ..core.data import Screens, circular_mask
 from ..core.validation import SeedLike, as_generator, check_int, check_positive
-from .cache import _CACHE_VERSION, _cache_key, _cache_lock, _read_cache, cache_dir
-from .profiles import Layer, profile
+from ..io.atomic import _size
+from .cache import (
+    _CACHE_VERSION,
+    _cache_folder,
+    _cache_key,
+    _cache_lock,
+    _read_cache,
+    _remove_entry_temporaries,
+)
+from .profiles import CacheWarning, Layer, profile
 
-__all__ = ["simulate"]
+__all__ = ["cached_frames", "simulate"]
 
 
 def _layers_from(
@@ -90,7 +101,7 @@ def simulate(
     dt: float = 5e-4,
     L0: float = 25.0,
     dtype: Any = np.float32,
-    cache: bool | str | Path = True,
+    cache: bool | str | os.PathLike[str] = True,
     progress: bool = True,
 ) -> Screens:
     """Simulate frozen-flow phase screens with hcipy.
@@ -120,9 +131,13 @@ def simulate(
     dtype : numpy dtype, optional
         float32 (default) or float64.
     cache : bool or path, optional
-        True: use :func:`cache_dir`; a path: use that folder; False: no cache. A cached
-        run with at least ``n_frames`` frames serves any shorter request with the same
-        parameters (the frames of a seeded run do not depend on its length).
+        True: use :func:`~lqgfourier.atmosphere.cache_dir`; a path: use that folder;
+        False: no cache. A cached run with at least ``n_frames`` frames serves any
+        shorter request with the same parameters (the frames of a seeded run do not
+        depend on its length). A read-only cache is read; what it lacks is simulated in
+        memory, with a ``CacheWarning``. The whole file is reserved on disk before the
+        first frame is simulated, and temporary files left by killed simulations are
+        removed.
     progress : bool, optional
         Show a tqdm progress bar while generating.
 
@@ -135,7 +150,13 @@ def simulate(
     Raises
     ------
     ValueError
-        For an unknown profile, a non-finite ``L0`` or other bad parameters.
+        For an unknown profile, a non-finite ``L0``, a negative seed, a cache path that
+        is a file, or other bad parameters.
+    OSError
+        When the cache's disk has no room for the frames (before simulating them).
+    MemoryError
+        Without the cache, when the frames would not fit in the available memory
+        (checked before simulating them).
 
     References
     ----------
@@ -158,20 +179,29 @@ def simulate(
     r0 = check_positive(r0, "r0")
     wavelength_nm = check_positive(wavelength_nm, "wavelength_nm")
     dt = check_positive(dt, "dt")
-    if not (isinstance(L0, int | float) and math.isfinite(L0) and L0 > 0):
+    try:
+        L0 = check_positive(L0, "L0")
+    except ValueError:
         raise ValueError(
-            f"L0 must be a finite outer scale in metres (hcipy fails with inf), got {L0}; "
+            f"L0 must be a finite outer scale in metres (hcipy fails with inf), got {L0!r}; "
             "use e.g. L0=25.0"
-        )
-    dtype = np.dtype(dtype)
+        ) from None
+    try:
+        dtype = np.dtype(dtype)
+    except TypeError:
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}") from None
     if dtype not in (np.float32, np.float64):
         raise ValueError(f"dtype must be float32 or float64, got {dtype}")
 
-    cacheable = cache is not False and isinstance(seed, int) and not isinstance(seed, bool)
+    cacheable = (
+        cache is not False and isinstance(seed, numbers.Integral) and not isinstance(seed, bool)
+    )
     rng = as_generator(seed)
+    folder = _cache_folder(cache) if cacheable else None
     layers = _layers_from(profile, rng)
     pupil = circular_mask(n, diameter, grid_diameter_m=diameter)
     desc = profile if isinstance(profile, str) else f"{len(layers)}-layer atmosphere"
+    shape = (n_frames, n, n)
 
     def build() -> Any:
         # rng has made exactly the profile's draws so far, whatever the cache holds, so
@@ -180,15 +210,77 @@ def simulate(
             layers, n=n, diameter=diameter, r0=r0, wavelength_nm=wavelength_nm, L0=L0, rng=rng
         )
 
-    if not cacheable:
-        phase = np.empty((n_frames, n, n), dtype=dtype)
+    def in_memory() -> Screens:
+        _check_memory(shape, dtype)
+        phase = np.empty(shape, dtype=dtype)
         _generate_into(phase, build(), dt=dt, n=n, progress=progress, desc=desc)
+        phase.flags.writeable = False  # ours alone: Screens need not copy it
         return Screens(phase, dt=dt, diameter=diameter, pupil=pupil)
 
-    params = {
+    if folder is None:
+        return in_memory()
+
+    params = _cache_params(
+        layers,
+        seed,
+        n=n,
+        diameter=diameter,
+        r0=r0,
+        wavelength_nm=wavelength_nm,
+        dt=dt,
+        L0=L0,
+        dtype=dtype,
+    )
+    path = folder / f"screens-{_cache_key(params)}.npy"
+    with contextlib.suppress(OSError):  # a read-only cache is read, not written
+        folder.mkdir(parents=True, exist_ok=True)
+    # Temporary files of killed simulations (their writer's process is gone).
+    lfio.remove_stale_temporaries(folder)
+    # One process at a time per cache entry: a second process asking for the same screens
+    # waits for the first to write them instead of generating them again, and never reads
+    # a pair of frames and sidecar that another process is halfway through replacing.
+    with _cache_lock(path) as writable:
+        cached = _read_cache(path, params)
+        if cached is not None and cached.n_frames >= n_frames:
+            return cached[:n_frames]
+        if not writable:
+            warnings.warn(
+                f"the screen cache {folder} is read-only (or missing and cannot be created) "
+                "and does not hold these screens; simulating them without the cache",
+                CacheWarning,
+                stacklevel=2,
+            )
+            return in_memory()
+        _remove_entry_temporaries(path)
+        # A stale sidecar must never describe the new frames, even if writing stops halfway.
+        lfio.sidecar_path(path).unlink(missing_ok=True)
+        # The whole file is reserved before the first frame: a full disk is an OSError
+        # with the size needed, not a crash an hour into the simulation.
+        with lfio.stream_npy(path, shape, dtype=dtype) as phase:
+            _generate_into(phase, build(), dt=dt, n=n, progress=progress, desc=desc)
+        frames = lfio.load_npy(path, shape=shape, dtype=dtype)
+        screens = Screens(frames, dt=dt, diameter=diameter, pupil=pupil)
+        lfio.write_sidecar(screens, path, provenance=params)
+    return screens
+
+
+def _cache_params(
+    layers: Sequence[Layer],
+    seed: Any,
+    *,
+    n: int,
+    diameter: float,
+    r0: float,
+    wavelength_nm: float,
+    dt: float,
+    L0: float,
+    dtype: np.dtype,
+) -> dict[str, Any]:
+    """What a cache entry depends on: its key and the provenance in its sidecar."""
+    return {
         "version": _CACHE_VERSION,
         "layers": [asdict(layer) for layer in layers],
-        "seed": int(seed),  # type: ignore[arg-type]
+        "seed": int(seed),
         "n": n,
         "diameter": diameter,
         "r0": r0,
@@ -197,21 +289,92 @@ def simulate(
         "L0": float(L0),
         "dtype": dtype.name,
     }
-    folder = cache_dir() if cache is True else Path(cache)  # type: ignore[arg-type]
+
+
+def cached_frames(
+    profile: str | Sequence[Layer],
+    *,
+    seed: SeedLike,
+    n: int = 48,
+    diameter: float = 8.0,
+    r0: float = 0.15,
+    wavelength_nm: float = 500.0,
+    dt: float = 5e-4,
+    L0: float = 25.0,
+    dtype: Any = np.float32,
+    cache: bool | str | os.PathLike[str] = True,
+) -> int:
+    """How many frames of :func:`simulate` with these parameters the cache holds.
+
+    Reads the entry's sidecar only (no checksum): a quick answer, e.g. to tell how much
+    disk a simulation still needs before starting it.
+
+    Parameters
+    ----------
+    profile, seed, n, diameter, r0, wavelength_nm, dt, L0, dtype, cache
+        As in :func:`simulate`.
+
+    Returns
+    -------
+    int
+        The number of frames of the entry, 0 without one (or without an ``int`` seed,
+        or with ``cache=False``).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from lqgfourier.atmosphere.frozen_flow import cached_frames
+    >>> cached_frames("single-14", seed=1, n=16, cache=tempfile.mkdtemp())
+    0
+    """
+    if cache is False or isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        return 0
+    folder = _cache_folder(cache)
+    layers = _layers_from(profile, as_generator(seed))
+    params = _cache_params(
+        layers,
+        seed,
+        n=check_int(n, "n", minimum=2),
+        diameter=check_positive(diameter, "diameter"),
+        r0=check_positive(r0, "r0"),
+        wavelength_nm=check_positive(wavelength_nm, "wavelength_nm"),
+        dt=check_positive(dt, "dt"),
+        L0=check_positive(L0, "L0"),
+        dtype=np.dtype(dtype),
+    )
     path = folder / f"screens-{_cache_key(params)}.npy"
-    folder.mkdir(parents=True, exist_ok=True)
-    # One process at a time per cache entry: a second process asking for the same screens
-    # waits for the first to write them instead of generating them again, and never reads
-    # a pair of frames and sidecar that another process is halfway through replacing.
-    with _cache_lock(path):
-        cached = _read_cache(path, params)
-        if cached is not None and cached.n_frames >= n_frames:
-            return cached[:n_frames]
-        # A stale sidecar must never describe the new frames, even if writing stops halfway.
-        lfio.sidecar_path(path).unlink(missing_ok=True)
-        with lfio.stream_npy(path, (n_frames, n, n), dtype=dtype) as phase:
-            _generate_into(phase, build(), dt=dt, n=n, progress=progress, desc=desc)
-        frames = lfio.load_npy(path, shape=(n_frames, n, n), dtype=dtype)
-        screens = Screens(frames, dt=dt, diameter=diameter, pupil=pupil)
-        lfio.write_sidecar(screens, path, provenance=params)
-    return screens
+    try:
+        meta = lfio.read_json(lfio.sidecar_path(path))
+    except (OSError, ValueError):
+        return 0
+    if not isinstance(meta, dict) or meta.get("provenance") != params:
+        return 0
+    shape = meta.get("shape")
+    return int(shape[0]) if isinstance(shape, list) and shape and isinstance(shape[0], int) else 0
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation, or None where unknown."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_memory(shape: tuple[int, ...], dtype: np.dtype) -> None:
+    needed = math.prod(shape) * dtype.itemsize
+    available = _available_memory()
+    if available is not None and needed > available:
+        raise MemoryError(
+            f"{shape[0]} frames of {shape[1]}x{shape[2]} {dtype.name} need "
+            f"{_size(needed)} of memory, {_size(available)} available; use the "
+            "cache (an int seed and cache=True stream the frames to disk), fewer frames or "
+            "a smaller grid"
+        )

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.validation import SeedLike, as_generator, check_positive
+from ..core.validation import SeedLike, as_generator, check_finite, check_positive
 
 __all__ = ["MAUNAKEA", "PRESETS", "CacheWarning", "Layer", "profile"]
 
@@ -35,7 +35,8 @@ class Layer:
     Raises
     ------
     ValueError
-        If a velocity or the height is not finite, or ``cn2_weight <= 0``.
+        Naming the field: a velocity or the height that is not a finite number (a
+        string, NaN), or ``cn2_weight <= 0``.
 
     Examples
     --------
@@ -51,11 +52,9 @@ class Layer:
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "height_m"):
-            value = getattr(self, name)
-            if not math.isfinite(float(value)):
-                raise ValueError(f"Layer {name} must be finite, got {value}")
-            object.__setattr__(self, name, float(value))
-        object.__setattr__(self, "cn2_weight", check_positive(self.cn2_weight, "cn2_weight"))
+            object.__setattr__(self, name, check_finite(getattr(self, name), f"Layer {name}"))
+        weight = check_positive(self.cn2_weight, "Layer cn2_weight")
+        object.__setattr__(self, "cn2_weight", weight)
 
     @property
     def speed(self) -> float:

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import signal
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+import threading
+from collections.abc import Iterator, Sequence
+from typing import Any, NoReturn
 
 from . import battle, replay, simulate, sweep, telemetry
-from .common import EXIT_INTERRUPTED, EXIT_USAGE, PROG, Subcommand
+from .common import EXIT_INTERRUPTED, EXIT_USAGE, PROG, Subcommand, Terminated
 
 __all__ = ["SUBCOMMANDS", "build_parser", "main"]
 
@@ -109,7 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 on success, 2 on user errors).
+    """Run the command line; returns the exit code.
+
+    0 on success; 2 for a user error (one line on stderr naming the argument or file:
+    bad arguments, unreadable files, a full disk, too little memory); 130 after Ctrl-C
+    and 128 + the signal after SIGTERM or SIGHUP (temporary files removed, worker
+    processes ended); 1 for an unexpected exception (a bug: one line, the traceback with
+    ``--debug``).
 
     Parameters
     ----------
@@ -135,12 +145,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     debug = getattr(args, "debug", False)
     try:
-        code = run(args)
-    except KeyboardInterrupt:
+        with _signals_as_exceptions():
+            code = run(args)
+    except KeyboardInterrupt as stop:
         if debug:
             raise
+        if isinstance(stop, Terminated):
+            sys.stderr.write(f"{PROG}: terminated by signal {stop.signum}\n")
+            return 128 + stop.signum
         sys.stderr.write(f"{PROG}: interrupted\n")
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader of stdout went away (e.g. "| head"): not an error of ours to report.
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except (ValueError, OSError) as error:
         # ValueError: bad input anywhere in the package (its convention); OSError:
         # missing files, permissions, a full disk -- all things the user can fix.
@@ -148,7 +167,68 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         _print_error(_describe(error))
         return EXIT_USAGE
+    except MemoryError as error:
+        if debug:
+            raise
+        detail = str(error) or "the request does not fit in memory"
+        _print_error(f"out of memory: {detail}; use fewer frames, a smaller grid or the cache")
+        return EXIT_USAGE
+    except Exception as error:
+        # A bug, not the user's doing: one line all the same, and how to see more.
+        if debug:
+            raise
+        _print_error(
+            f"internal error ({type(error).__name__}: {_describe(error)}); this is a bug in "
+            f"lqgfourier: rerun with --debug for the traceback and report it"
+        )
+        return EXIT_INTERNAL
     return 0 if code is None else int(code)
+
+
+EXIT_INTERNAL = 1
+
+
+"""Exit code of an unexpected exception (a bug), reported in one line without --debug."""
+
+
+EXIT_BROKEN_PIPE = 128 + 13
+
+
+"""Exit code when stdout's reader has gone (128 + SIGPIPE, as a shell reports it)."""
+
+
+@contextlib.contextmanager
+def _signals_as_exceptions() -> Iterator[None]:
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` while a command runs.
+
+    Python's default for them ends the process at once: no ``finally`` block runs, so a
+    killed simulation left its temporary file in the cache and a killed sweep its worker
+    processes. The first signal raises; later ones are ignored so that the cleanup it
+    starts can finish (SIGKILL still ends everything).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        if received:
+            return
+        received.append(signum)
+        raise Terminated(signum)
+
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        number = getattr(signal, name, None)
+        if number is not None:
+            with contextlib.suppress(ValueError, OSError):
+                previous[number] = signal.signal(number, handler)
+    try:
+        yield
+    finally:
+        for number, old in previous.items():
+            with contextlib.suppress(ValueError, OSError, TypeError):
+                signal.signal(number, old)
 
 
 def _exit_code(code: object) -> int:
@@ -162,5 +242,7 @@ def _exit_code(code: object) -> int:
 def _describe(error: BaseException) -> str:
     # OSErrors raised by the system carry (errno, strerror, filename); ours carry a message.
     if isinstance(error, OSError) and error.strerror and error.filename:
+        if str(error.filename) in error.strerror:
+            return error.strerror
         return f"{error.strerror}: {error.filename}"
     return str(error) or type(error).__name__

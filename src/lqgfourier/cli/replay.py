@@ -12,12 +12,28 @@ from typing import Any
 from ..core.data import Screens
 from ..evaluation.open_loop import replay
 from ..predictors.registry import REGISTRY
-from .common import Subcommand, UsageError, _info, _positive_float, _positive_int
+from .common import (
+    Subcommand,
+    UsageError,
+    _check_output_file,
+    _check_outputs,
+    _data_files,
+    _info,
+    _positive_float,
+    _positive_int,
+    _same_file,
+)
 
 __all__ = ["COMMAND"]
 
 
 def _split_value(text: str) -> float | int:
+    """A whole number of frames ("2000") or a fraction in (0, 1) ("0.5"); "1.0" is refused
+    (a fraction, not one frame)."""
+    try:
+        return _positive_int(text)
+    except argparse.ArgumentTypeError:
+        pass
     try:
         value = float(text)
     except ValueError:
@@ -26,10 +42,8 @@ def _split_value(text: str) -> float | int:
         ) from None
     if 0 < value < 1:
         return value
-    if value >= 1 and value.is_integer():
-        return int(value)
     raise argparse.ArgumentTypeError(
-        f"expected a fraction in (0, 1) or a whole number of frames, got {text}"
+        f"expected a fraction in (0, 1) or a whole number of frames such as 2000, got {text}"
     )
 
 
@@ -49,8 +63,9 @@ def _configure_replay(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--split",
         type=_split_value,
-        default=0.5,
-        help="without --train: training share of TEST, a fraction or a number of frames",
+        default=None,
+        help="without --train: training share of TEST, a fraction or a number of frames "
+        "(default 0.5)",
     )
     parser.add_argument(
         "--lag", type=_positive_int, default=2, help="frames between measurement and correction"
@@ -92,7 +107,14 @@ def _configure_replay(parser: argparse.ArgumentParser) -> None:
     bare = parser.add_argument_group("modal time series (files without a sidecar)")
     bare.add_argument("--dt", type=_positive_float, default=None, help="frame time, seconds")
     bare.add_argument("--key", default=None, help="array inside the file (npz/FITS/HDF5/sav)")
-    bare.add_argument("--unit", default="nm", help="unit of the values")
+    bare.add_argument("--unit", default=None, help="unit of the values (default nm)")
+    bare.add_argument(
+        "--transpose",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the file stores (n_modes, n_frames) (--transpose) or really has fewer frames "
+        "than modes (--no-transpose); needed only when it has fewer rows than columns",
+    )
     outputs = parser.add_argument_group("outputs (the Markdown table always goes to stdout)")
     outputs.add_argument("--csv", type=Path, default=None, help="write the summary as CSV")
     outputs.add_argument(
@@ -106,6 +128,25 @@ def _load_data(path: Path, args: argparse.Namespace) -> Any:
 
     has_sidecar = path.suffix in ("", ".npy", ".json") and io.sidecar_path(path).is_file()
     if has_sidecar:
+        # The sidecar says dt, unit and layout: a flag saying otherwise would be ignored.
+        ignored = [
+            flag
+            for flag, value in (
+                ("--dt", args.dt),
+                ("--key", args.key),
+                ("--unit", args.unit),
+                ("--transpose" if args.transpose else "--no-transpose", args.transpose),
+            )
+            if value is not None
+        ]
+        if ignored:
+            several = len(ignored) > 1
+            raise UsageError(
+                f"{' and '.join(ignored)} {'apply' if several else 'applies'} only to files "
+                f"without a sidecar; {path} is a data set, its sidecar "
+                f"{io.sidecar_path(path).name} records dt, unit and layout: drop "
+                f"{'them' if several else 'it'}"
+            )
         return io.load_dataset(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
@@ -114,7 +155,9 @@ def _load_data(path: Path, args: argparse.Namespace) -> Any:
             f"{path} has no lqgfourier sidecar ({io.sidecar_path(path).name}); to read it as "
             "a modal time series (n_frames, n_modes) pass --dt SECONDS"
         )
-    return telemetry.load_modes(path, dt=args.dt, key=args.key, unit=args.unit)
+    return telemetry.load_modes(
+        path, dt=args.dt, key=args.key, unit=args.unit or "nm", transpose=args.transpose
+    )
 
 
 def _parse_params(items: Sequence[str], names: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -168,11 +211,35 @@ def _build_predictors(args: argparse.Namespace) -> dict[str, Any]:
     return built
 
 
+def _check_paths(args: argparse.Namespace) -> None:
+    """Before any work: outputs that can be written and replace no input."""
+    for label, path in (("--csv", args.csv), ("--json", args.json)):
+        _check_output_file(label, path)
+    _check_outputs(
+        {"TEST": args.test, "--train": args.train},
+        {"--csv": args.csv, "--json": args.json},
+    )
+    if args.train is not None and any(
+        _same_file(a, b) for a in _data_files(args.train) for b in _data_files(args.test)
+    ):
+        raise UsageError(
+            f"--train {args.train} is the test data {args.test}: the predictors would be "
+            "scored on the frames they were fitted on; omit --train to split TEST (--split)"
+        )
+
+
 def _run_replay(args: argparse.Namespace) -> int:
+    _check_paths(args)
     predictors = _build_predictors(args)
     test = _load_data(args.test, args)
     if args.train is None:
-        train, test = test.split(args.split)
+        split = 0.5 if args.split is None else args.split
+        try:
+            train, test = test.split(split)
+        except ValueError as error:
+            raise UsageError(f"--split {split}: {error}") from None
+    elif args.split is not None:
+        raise UsageError("--split applies only without --train (it splits TEST); drop one")
     else:
         train = _load_data(args.train, args)
         if type(train) is not type(test):
@@ -180,8 +247,19 @@ def _run_replay(args: argparse.Namespace) -> int:
                 f"--train holds {type(train).__name__} but the test file holds "
                 f"{type(test).__name__}; pass data of the same kind"
             )
+    if args.lag >= test.n_frames:
+        raise UsageError(
+            f"--lag {args.lag} leaves no test frame to score ({test.n_frames} test frames): "
+            "pass a longer test set (--split, --train) or a smaller --lag"
+        )
     eval_mask = None
     if isinstance(test, Screens):
+        if args.eval_diameter is not None and args.eval_diameter > test.diameter:
+            raise UsageError(
+                f"--eval-diameter {args.eval_diameter:g} m is larger than the grid "
+                f"({test.diameter:g} m); the whole pupil is scored with --eval-diameter "
+                f"{test.diameter:g}"
+            )
         eval_mask = test.inner_mask(7.0 if args.eval_diameter is None else args.eval_diameter)
         if not eval_mask.any():
             raise UsageError(f"--eval-diameter {args.eval_diameter} m selects no pupil pixel")
@@ -190,10 +268,19 @@ def _run_replay(args: argparse.Namespace) -> int:
             "--eval-diameter and --remove-tiptilt apply to screens only; the test data are "
             "modal time series, scored over all modes"
         )
+    params = _parse_params(args.param, list(predictors))
     for name, predictor in predictors.items():
         start = time.perf_counter()
         _info(args, f"fitting {name} on {train.n_frames} frames ...")
-        predictor.fit(train)
+        try:
+            predictor.fit(train)
+        except TypeError as error:
+            if not params[name]:
+                raise  # not the user's options: a bug
+            raise UsageError(
+                f"cannot fit {name!r} with --param {params[name]}: {error}; check the "
+                "values' types"
+            ) from None
         _info(args, f"  done in {time.perf_counter() - start:.1f} s")
     _info(args, f"replaying on {test.n_frames} frames at lag {args.lag} ...")
     result = replay(
@@ -211,6 +298,14 @@ def _run_replay(args: argparse.Namespace) -> int:
     if args.json is not None:
         result.to_json(args.json)
         _info(args, f"wrote {args.json}")
+    unscored = [row for row in result.summary() if row.n_scored == 0]
+    if unscored:
+        # The table says why; the exit code tells scripts that a row has no score.
+        names = ", ".join(repr(row.name) for row in unscored)
+        raise UsageError(
+            f"no score for {names}: {unscored[0].note}; pass a longer test set (--split, "
+            "--train) or shorten the predictor's warm-up (--lag, --param)"
+        )
     return 0
 
 

@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .common import (
     Subcommand,
     UsageError,
+    _existing_parent,
+    _free_bytes,
+    _gigabytes,
     _info,
     _nonnegative_int,
     _positive_float,
     _positive_int,
     _presets,
+    _whole_number,
 )
 
 __all__ = ["COMMAND"]
@@ -41,7 +47,7 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
         "pupil and the parameters",
     )
     grid = parser.add_argument_group("simulation options (defaults: the reference study)")
-    grid.add_argument("--n", type=_positive_int, default=48, help="grid side in pixels")
+    grid.add_argument("--n", type=_whole_number(2), default=48, help="grid side in pixels")
     grid.add_argument(
         "--diameter", type=_positive_float, default=8.0, help="grid and pupil side, metres"
     )
@@ -64,12 +70,90 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     grid.add_argument("--quiet", "-q", action="store_true", help="no progress bar or messages")
 
 
+def _check_room(args: argparse.Namespace) -> None:
+    """Refuse, before simulating, a request the disk (or memory) cannot hold."""
+    from lqgfourier import atmosphere, io
+    from lqgfourier.atmosphere.frozen_flow import _available_memory, cached_frames
+
+    dtype = np.dtype(args.dtype)
+    needed = args.frames * args.n * args.n * dtype.itemsize
+    size = f"--frames {args.frames} of {args.n}x{args.n} {dtype.name} ({_gigabytes(needed)})"
+    frames = io.sidecar_path(args.out).with_suffix(".npy")
+    demands: dict[int, list[Any]] = {}  # device -> [bytes, folder, what]
+
+    def demand(folder: Path, what: str) -> None:
+        try:
+            device = folder.stat().st_dev
+        except OSError:
+            return
+        entry = demands.setdefault(device, [0, folder, []])
+        entry[0] += needed
+        entry[2].append(what)
+
+    demand(_existing_parent(frames.parent), "--out")
+    in_memory = args.no_cache
+    if not args.no_cache:
+        folder = atmosphere.cache_dir()
+        options = {
+            "seed": args.seed,
+            "n": args.n,
+            "diameter": args.diameter,
+            "r0": args.r0,
+            "wavelength_nm": args.wavelength_nm,
+            "dt": args.dt,
+            "L0": args.L0,
+            "dtype": dtype,
+        }
+        if cached_frames(args.profile, **options) < args.frames:
+            if _writable(folder):
+                demand(_existing_parent(folder), "the screen cache")
+            else:
+                in_memory = True  # a read-only cache without these screens
+    if in_memory:
+        available = _available_memory()
+        if available is not None and needed > available:
+            why = "with --no-cache" if args.no_cache else "with a read-only cache"
+            raise UsageError(
+                f"{size} need that much memory {why}, {_gigabytes(available)} available; "
+                "use a writable cache (it streams the frames to disk), fewer frames or a "
+                "smaller --n"
+            )
+    for bytes_needed, folder, what in demands.values():
+        free = _free_bytes(folder)
+        if free is not None and free < bytes_needed:
+            raise UsageError(
+                f"{size} need {_gigabytes(bytes_needed)} on the disk of {folder} (for "
+                f"{' and '.join(what)}), {_gigabytes(free)} free; free some space, write "
+                "--out elsewhere or use fewer frames"
+            )
+
+
+def _writable(folder: Path) -> bool:
+    existing = _existing_parent(folder)
+    return os.access(existing, os.W_OK | os.X_OK)
+
+
 def _run_simulate(args: argparse.Namespace) -> int:
     from lqgfourier import atmosphere, io
 
     out = args.out
     if out.exists() and out.is_dir():
         raise UsageError(f"--out {out} is a folder; give a file name such as {out}/screens.npy")
+    if not args.no_cache:
+        cache = atmosphere.cache_dir()
+        try:
+            inside = io.sidecar_path(out).resolve().is_relative_to(cache.resolve())
+        except OSError:
+            inside = False
+        if inside:
+            raise UsageError(
+                f"--out {out} is inside the screen cache {cache}, which lqgfourier manages "
+                "(and may replace); write it elsewhere"
+            )
+    parent = _existing_parent(io.sidecar_path(out).parent)
+    if not _writable(parent):
+        raise UsageError(f"--out {out}: cannot write to folder {parent} (permission denied)")
+    _check_room(args)
     start = time.perf_counter()
     screens = atmosphere.simulate(
         args.profile,

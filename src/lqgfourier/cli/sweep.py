@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, cast
 
-from .common import Subcommand, _info, _positive_int
+from ..io.atomic import _atomic_handle
+from .common import Subcommand, UsageError, _check_outputs, _info, _positive_int
 
 __all__ = ["COMMAND"]
 
@@ -67,8 +69,10 @@ def _run_sweep(args: argparse.Namespace) -> int:
         out = out / Path(args.config).stem
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a folder for sweep.csv and the plots")
-    out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "sweep.csv"
+    pngs = [out / f"sweep_{x}.png" for x in config.plot_x]
+    _check_outputs({"CONFIG": Path(args.config)}, {"--out": [csv_path, *pngs]})
+    out.mkdir(parents=True, exist_ok=True)
     _info(args, f"{len(config.specs)} runs from {args.config}; rows go to {csv_path}")
     try:
         result = run_sweep(
@@ -93,25 +97,35 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError(str(error)) from None
     metric = config.output.get("metric", "wfe_mean_nm")
     print(result.table(metric=metric))
-    for x in config.plot_x:
-        png = out / f"sweep_{x}.png"
-        save_sweep_plot(
-            result,
-            x,
-            png,
-            metric=metric,
-            logx=config.output.get("logx", False),
-            logy=config.output.get("logy", False),
-            title=f"{Path(args.config).stem}: {metric} versus {x}",
-        )
+    for x, png in zip(config.plot_x, pngs, strict=True):
+        # Through an atomic handle: an old plot is replaced whole or not at all.
+        with _atomic_handle(png, "wb") as handle:
+            save_sweep_plot(
+                result,
+                x,
+                cast(Any, handle),  # matplotlib writes PNG to a binary file object too
+                metric=metric,
+                logx=config.output.get("logx", False),
+                logy=config.output.get("logy", False),
+                title=f"{Path(args.config).stem}: {metric} versus {x}",
+            )
         _info(args, f"wrote {png}")
+    keys = {spec.key for spec in config.specs}
+    others = sum(row["run_key"] not in keys for row in read_sweep_csv(csv_path))
     _info(
         args,
         f"wrote {csv_path}: {len(result.rows)} of {result.n_runs} runs "
         f"({result.n_skipped} skipped as already there, {result.n_failed} with errors"
         + (f", {result.n_lost} lost to dead workers: run again" if result.n_lost else "")
+        + (f"; {others} rows of other runs kept in the file" if others > 0 else "")
         + ")",
     )
+    if result.rows and result.n_failed == len(result.rows):
+        first = next(row["error"] for row in result.rows if row.get("error"))
+        raise UsageError(
+            f"every run of the sweep failed ({result.n_failed} of {result.n_runs}); the "
+            f"first error: {first}"
+        )
     return 0
 
 

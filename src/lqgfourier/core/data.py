@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import mmap
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Self
 
@@ -84,6 +86,7 @@ def require_frames(data: Screens | Modes, n_needed: int, *, what: str) -> None:
 
 
 def _as_float_array(array: Any, name: str, *, allow_complex: bool) -> np.ndarray:
+    """``array`` as a read-only numeric array that the caller cannot change afterwards."""
     # np.asarray keeps a numpy memmap as it is, so that 90 000-frame sets stay on disk.
     out = np.asarray(array)
     if out.dtype == bool or not (
@@ -92,12 +95,42 @@ def _as_float_array(array: Any, name: str, *, allow_complex: bool) -> np.ndarray
     ):
         kind = "real or complex" if allow_complex else "real"
         raise ValueError(f"{name} must be a {kind} numeric array, got dtype {out.dtype}")
+    copied = False
     if np.issubdtype(out.dtype, np.integer):
-        out = out.astype(np.float64)
+        out, copied = out.astype(np.float64), True
     elif not out.dtype.isnative:
         # Telemetry often arrives big-endian; numerical code expects native order.
-        out = out.astype(out.dtype.newbyteorder("="))
-    return out
+        out, copied = out.astype(out.dtype.newbyteorder("=")), True
+    return _frozen(out, copied=copied)
+
+
+def _memory_chain(array: np.ndarray) -> list[object]:
+    """``array`` and the objects whose memory it views, outermost first."""
+    chain: list[object] = [array]
+    while isinstance(chain[-1], np.ndarray) and chain[-1].base is not None:
+        chain.append(chain[-1].base)
+    return chain
+
+
+def _frozen(array: np.ndarray, *, copied: bool) -> np.ndarray:
+    """A read-only view of ``array``, copied first if the caller could still write to it.
+
+    A validated data set must not change after its checks: an in-memory array the caller
+    can write to (directly or through a base array) is copied. Memory-mapped files are
+    kept on disk, not copied (their file is the caller's to keep unchanged), and so is an
+    array that is already read-only all the way down: pass one to avoid the copy.
+    """
+    chain = _memory_chain(array)
+    on_disk = any(isinstance(obj, np.memmap | mmap.mmap) for obj in chain)
+    writable = any(
+        obj.flags.writeable if isinstance(obj, np.ndarray) else not isinstance(obj, bytes)
+        for obj in chain
+    )
+    if writable and not on_disk and not copied:
+        array = array.copy()
+    view = array.view()  # the caller's own array keeps its flags
+    view.flags.writeable = False
+    return view
 
 
 def _frame_slice(n_frames: int, key: object) -> slice:
@@ -127,12 +160,23 @@ def _sliced(data: Any, key: object) -> Any:
 
 
 def _split_index(n_frames: int, n_train: int | float) -> int:
-    if isinstance(n_train, float) and not n_train.is_integer():
-        if not 0 < n_train < 1:
-            raise ValueError(f"n_train as a fraction must lie in (0, 1), got {n_train}")
-        index = round(n_train * n_frames)
+    if isinstance(n_train, bool) or not isinstance(n_train, numbers.Real):
+        raise ValueError(
+            f"n_train must be a number of frames (int) or a fraction in (0, 1), got {n_train!r}"
+        )
+    if isinstance(n_train, numbers.Integral):
+        index = check_int(n_train, "n_train", minimum=1)
     else:
-        index = check_int(int(n_train), "n_train", minimum=1)
+        # A float is a fraction, even a whole one: split(1.0) would train on one frame.
+        fraction = float(n_train)
+        if not 0 < fraction < 1:
+            hint = (
+                f"; for {fraction:g} frames pass the int {int(fraction)}"
+                if (np.isfinite(fraction) and fraction >= 1 and fraction.is_integer())
+                else ""
+            )
+            raise ValueError(f"n_train as a fraction must lie in (0, 1), got {fraction}{hint}")
+        index = round(fraction * n_frames)
     if not 0 < index < n_frames:
         raise ValueError(
             f"n_train must leave frames on both sides of the split, got {index} of "
@@ -149,7 +193,9 @@ class Screens:
     ----------
     phase : array_like, shape (n_frames, n, n)
         Optical path difference ``phase[t, y, x]`` in nm (``x`` along the last axis).
-        A ``numpy.memmap`` is kept on disk, not loaded.
+        Stored read-only: an array the caller could still write to is copied, so the
+        validated frames cannot change; a ``numpy.memmap`` is kept on disk, not loaded
+        (and a read-only array is not copied).
     dt : float
         Time between frames in seconds.
     diameter : float
@@ -289,7 +335,8 @@ class Screens:
         Parameters
         ----------
         n_train : int or float
-            Number of training frames, or a fraction in (0, 1) of the frames.
+            Number of training frames (an int), or a fraction in (0, 1) of the frames
+            (a float: ``1.0`` is refused, not read as one frame).
 
         Returns
         -------
@@ -320,11 +367,13 @@ class Modes:
     ----------
     values : array_like, shape (n_frames, n_modes)
         Coefficient ``values[t, m]`` of mode ``m`` at frame ``t``, real or complex, in
-        the data's own unit (nm for wavefronts, arcsec for Keck tip/tilt).
+        the data's own unit (nm for wavefronts, arcsec for Keck tip/tilt). Stored
+        read-only, copied as ``Screens.phase`` is.
     dt : float
         Time between frames in seconds.
     names : sequence of str, optional
-        One name per mode (default ``"mode0"``, ``"mode1"``, ...).
+        One different name per mode (default ``"mode0"``, ``"mode1"``, ...); a bare
+        string is refused (it is not a sequence of names).
     unit : str, optional
         Unit of ``values``, quoted in reports (default ``"nm"``).
 
@@ -353,14 +402,9 @@ class Modes:
             raise ValueError(f"values needs at least one frame and one mode, got {values.shape}")
         check_finite_array(values, "values")
         dt = check_positive(self.dt, "dt")
-        if self.names is None:
-            names = tuple(f"mode{i}" for i in range(values.shape[1]))
-        else:
-            names = tuple(str(name) for name in self.names)
-            if len(names) != values.shape[1]:
-                raise ValueError(
-                    f"names must give one name per mode ({values.shape[1]}), got {len(names)}"
-                )
+        names = _mode_names(self.names, values.shape[1])
+        if not isinstance(self.unit, str):
+            raise ValueError(f"unit must be a string such as 'nm' or 'arcsec', got {self.unit!r}")
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "names", names)
@@ -414,7 +458,8 @@ class Modes:
         Parameters
         ----------
         n_train : int or float
-            Number of training frames, or a fraction in (0, 1) of the frames.
+            Number of training frames (an int), or a fraction in (0, 1) of the frames
+            (a float: ``1.0`` is refused, not read as one frame).
 
         Returns
         -------
@@ -434,6 +479,32 @@ class Modes:
             f"Modes(n_frames={self.n_frames}, n_modes={self.n_modes}, dt={self.dt:g} s, "
             f"names={self.names}, unit={self.unit!r}, dtype={self.values.dtype})"
         )
+
+
+def _mode_names(names: Any, n_modes: int) -> tuple[str, ...]:
+    if names is None:
+        return tuple(f"mode{i}" for i in range(n_modes))
+    if isinstance(names, str | bytes):
+        # tuple("ab") would be two modes named "a" and "b".
+        raise ValueError(
+            f"names must be a sequence of strings, one per mode, got the string {names!r}; "
+            f"for one mode write names=({names!r},)"
+        )
+    try:
+        out = tuple(names)
+    except TypeError:
+        raise ValueError(
+            f"names must be a sequence of strings, one per mode, got {names!r}"
+        ) from None
+    bad = [name for name in out if not isinstance(name, str)]
+    if bad:
+        raise ValueError(f"names must be strings, got {bad[0]!r} ({type(bad[0]).__name__})")
+    if len(out) != n_modes:
+        raise ValueError(f"names must give one name per mode ({n_modes}), got {len(out)}")
+    if len(set(out)) != len(out):
+        twice = next(name for name in out if out.count(name) > 1)
+        raise ValueError(f"names must be different, got {twice!r} twice")
+    return tuple(str(name) for name in out)
 
 
 DataSet = Screens | Modes

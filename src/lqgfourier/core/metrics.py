@@ -56,7 +56,8 @@ def strehl(wfe_nm: float | np.ndarray, wavelength_nm: float) -> float | np.ndarr
     wfe = np.asarray(wfe_nm, dtype=float)
     if np.any(wfe[np.isfinite(wfe)] < 0):
         raise ValueError("wfe_nm must be >= 0 (an RMS); got a negative value")
-    out = np.exp(-((2 * np.pi * wfe / wavelength_nm) ** 2))
+    with np.errstate(over="ignore"):  # a huge error overflows the square: exp(-inf) = 0
+        out = np.exp(-((2 * np.pi * wfe / wavelength_nm) ** 2))
     return float(out) if out.ndim == 0 else out
 
 
@@ -87,7 +88,9 @@ def residual_rms(
     Returns
     -------
     rms : ndarray, shape (n_frames,)
-        RMS in nm over the masked pixels, after removing the mean (and plane) over them.
+        RMS in nm over the masked pixels, after removing the mean (and plane) over them;
+        computed without overflow for any finite residual, ``inf`` for a frame holding
+        infinity.
 
     Raises
     ------
@@ -116,9 +119,35 @@ def residual_rms(
     out = np.empty(residual.shape[0])
     for start in range(0, residual.shape[0], _RMS_CHUNK):
         pixels = residual[start : start + _RMS_CHUNK][:, mask].astype(np.float64)
-        pixels -= (pixels @ basis) @ basis.T
-        out[start : start + _RMS_CHUNK] = np.sqrt(np.mean(pixels**2, axis=1))
+        scale = _row_scale(pixels)
+        with np.errstate(invalid="ignore"):  # inf / inf, inf - inf in a frame holding inf
+            pixels /= scale[:, None]
+            pixels -= (pixels @ basis) @ basis.T
+            rms = scale * np.sqrt(np.mean(pixels**2, axis=1))
+        out[start : start + _RMS_CHUNK] = _with_infinities(rms, scale)
     return out
+
+
+# Above this magnitude x**2 could overflow float64 (1.8e308) in a sum over many pixels.
+_SAFE_MAGNITUDE = 1e150
+
+
+def _row_scale(values: np.ndarray) -> np.ndarray:
+    """Per-row divisor that keeps squares finite: 1 for ordinary rows (exact), else the
+    row's largest magnitude; NaN for rows holding NaN, inf for rows holding infinity."""
+    with np.errstate(invalid="ignore"):
+        peak = np.max(np.abs(values), axis=1) if values.shape[1] else np.zeros(len(values))
+    scale = np.ones(len(values))
+    big = peak > _SAFE_MAGNITUDE  # False for NaN
+    scale[big] = peak[big]
+    scale[np.isnan(peak)] = np.nan
+    return scale
+
+
+def _with_infinities(rms: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The RMS of a row holding infinity (and no NaN) is infinite."""
+    rms[np.isinf(scale)] = np.inf
+    return rms
 
 
 def modal_rms(residual: np.ndarray) -> np.ndarray:
@@ -132,6 +161,7 @@ def modal_rms(residual: np.ndarray) -> np.ndarray:
     Returns
     -------
     rms : ndarray, shape (n_frames,)
+        In float64, without overflow for any finite residual.
 
     Raises
     ------
@@ -148,4 +178,9 @@ def modal_rms(residual: np.ndarray) -> np.ndarray:
     residual = np.asarray(residual)
     if residual.ndim != 2:
         raise ValueError(f"residual must be (n_frames, n_modes), got shape {residual.shape}")
-    return np.sqrt(np.mean(np.abs(residual) ** 2, axis=1))
+    # float64 before squaring: float32 squares overflow above 1.8e19.
+    magnitude = np.abs(residual).astype(np.float64)
+    scale = _row_scale(magnitude)
+    with np.errstate(invalid="ignore"):
+        rms = scale * np.sqrt(np.mean((magnitude / scale[:, None]) ** 2, axis=1))
+    return _with_infinities(rms, scale)

@@ -9,6 +9,7 @@ import numpy as np
 __all__ = [
     "SeedLike",
     "as_generator",
+    "check_finite",
     "check_finite_array",
     "check_int",
     "check_mask",
@@ -95,6 +96,42 @@ def check_positive(value: object, name: str, *, allow_zero: bool = False) -> flo
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound}, got {value}")
     return value
+
+
+def check_finite(value: object, name: str) -> float:
+    """Return ``value`` as a finite ``float`` (any sign), or raise a ``ValueError``.
+
+    NumPy scalars (``np.float32(3)``) are accepted like Python numbers.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; booleans and strings are refused.
+    name : str
+        Argument name quoted in the message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not a finite real number.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.core.validation import check_finite
+    >>> check_finite(np.float32(-2.5), "vx")
+    -2.5
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    out = float(value)
+    if not np.isfinite(out):
+        raise ValueError(f"{name} must be finite, got {out}")
+    return out
 
 
 def check_finite_array(array: np.ndarray, name: str) -> None:
@@ -199,7 +236,7 @@ def as_generator(seed: SeedLike) -> np.random.Generator:
     Raises
     ------
     ValueError
-        If ``seed`` is of another type.
+        If ``seed`` is of another type or a negative integer.
 
     Examples
     --------
@@ -211,4 +248,6 @@ def as_generator(seed: SeedLike) -> np.random.Generator:
         return seed
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
         raise ValueError(f"seed must be an int, a numpy Generator or None, got {seed!r}")
-    return np.random.default_rng(seed)
+    if seed is not None and int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}; seeds are non-negative integers")
+    return np.random.default_rng(None if seed is None else int(seed))

@@ -87,7 +87,8 @@ def replay_closed_loop(
     ------
     ValueError
         For ``dm_gain <= 0``, ``noise_nm < 0``, a ``divergence_factor <= 1``, an unfitted
-        predictor or test data that do not match the training data.
+        predictor, test data that do not match the training data, or a ``step`` output
+        of another shape than the frame or complex for real data.
 
     Examples
     --------
@@ -142,7 +143,7 @@ def replay_closed_loop(
             diverged_at = t
             break
         measured = residual + _noise(rng, noise_nm, phi.shape, is_complex, noise_where)
-        pending[t % lag] = np.asarray(p.step(measured + known))
+        pending[t % lag] = _checked_command(p.step(measured + known), phi, t)
         if command is not None:
             applied[t] = np.where(np.isnan(command), np.nan, dm)
 
@@ -168,6 +169,26 @@ def replay_closed_loop(
     rms = result.rms_nm[name].copy()
     rms[diverged_at:] = np.inf
     return dataclasses.replace(result, rms_nm={name: rms})
+
+
+def _checked_command(command: Any, frame: np.ndarray, t: int) -> np.ndarray:
+    """A step's output as a command for the DM: the frame's shape, real for real data."""
+    out = np.asarray(command)
+    if out.shape != frame.shape:
+        # A scalar or a row would broadcast over the frame without a word.
+        raise ValueError(
+            f"step() returned shape {out.shape} at frame {t}, expected the frame's {frame.shape}"
+        )
+    if out.dtype == bool or not np.issubdtype(out.dtype, np.number):
+        raise ValueError(f"step() returned dtype {out.dtype} at frame {t}; expected numbers")
+    if np.iscomplexobj(out) and not np.iscomplexobj(frame):
+        if np.any(out.imag != 0):
+            raise ValueError(
+                f"step() returned complex values at frame {t} but the test data are real: "
+                "the predictor must return real values"
+            )
+        out = out.real
+    return out
 
 
 def _noise(

@@ -215,6 +215,7 @@ def add_wfs_noise(
     frames = data.array
     out = np.array(frames, copy=True)
     if sigma == 0.0:
+        out.flags.writeable = False  # ours alone: the data set need not copy it again
         return data.with_array(out)
     where = _where(data)
     is_complex = np.iscomplexobj(out)
@@ -237,4 +238,5 @@ def add_wfs_noise(
             block[:, where] += draw.astype(out.dtype, copy=False)
         else:
             block += draw.reshape(block.shape).astype(out.dtype, copy=False)
+    out.flags.writeable = False  # ours alone: the data set need not copy it again
     return data.with_array(out)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 from collections.abc import Iterator, Mapping
@@ -20,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from ..core.data import DataSet, Screens
+from ..core.data import DataSet, Modes, Screens
 from ..core.metrics import modal_rms, residual_rms, strehl
 from ..core.validation import check_mask, check_positive
+from ..io.atomic import atomic_write_text
 from ..predictors.base import Predictor
 
 __all__ = ["ReplayResult", "ReplaySummary", "replay", "score"]
@@ -47,6 +49,10 @@ class ReplaySummary:
         Frames that entered the mean.
     n_warmup : int
         Frames where this predictor had no estimate yet (NaN).
+    note : str
+        Why the row is not an ordinary score ("" if it is): no valid frame (the test set
+        is shorter than the warm-up; mean and std are NaN), infinite residuals (diverged),
+        frames without an estimate after the warm-up, or no frame in common with the rest.
     """
 
     name: str
@@ -56,6 +62,7 @@ class ReplaySummary:
     ratio: float | None
     n_scored: int
     n_warmup: int
+    note: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,32 +113,57 @@ class ReplayResult:
         return list(self.rms_nm)
 
     def scored_frames(self) -> np.ndarray:
-        """Boolean mask of the frames that enter the summaries, shape (n_frames,)."""
+        """Boolean mask of the frames that enter the summaries, shape (n_frames,).
+
+        With :attr:`common_frames`, the frames where every predictor that has an estimate
+        at all has one: a predictor without any valid frame is reported as such
+        (:attr:`ReplaySummary.note`) instead of leaving no frame to the others.
+        """
         valid = [~np.isnan(r) for r in self.rms_nm.values()]
         if self.common_frames:
-            return np.logical_and.reduce(valid)
+            scoreable = [v for v in valid if v.any()]
+            if not scoreable:
+                return np.zeros_like(valid[0])
+            return np.logical_and.reduce(scoreable)
         return np.logical_or.reduce(valid)
 
     def summary(self) -> list[ReplaySummary]:
-        """One :class:`ReplaySummary` per predictor."""
+        """One :class:`ReplaySummary` per predictor; :attr:`ReplaySummary.note` says why
+        a row is NaN, infinite or scored on other frames than the rest."""
         scored = self.scored_frames()
         means: dict[str, float] = {}
         rows = []
         for name, rms in self.rms_nm.items():
-            use = scored & ~np.isnan(rms)
-            mean = float(np.mean(rms[use])) if use.any() else math.nan
-            with np.errstate(invalid="ignore"):  # inf - inf in the std of a diverged loop
-                std = float(np.std(rms[use])) if use.any() else math.nan
-            if math.isinf(mean):
-                std = math.inf
-            means[name] = mean
-            rows.append((name, mean, std, int(use.sum()), int(np.isnan(rms).sum())))
+            valid = ~np.isnan(rms)
+            use, notes = scored & valid, []
+            if not valid.any():
+                notes.append(
+                    f"no valid frame: no estimate in the {scored.size} test frames (the test "
+                    "set is shorter than the warm-up: lag, history or window)"
+                )
+            elif not use.any():
+                use = valid
+                notes.append(f"scored on its own {int(valid.sum())} frames: none in common")
+            elif gaps := int((~valid[int(np.argmax(valid)) :]).sum()):
+                notes.append(f"no estimate at {gaps} frames after its warm-up")
+            if (infinite := np.isinf(rms) & use).any():
+                notes.append(
+                    f"infinite residual at {int(infinite.sum())} frames from frame "
+                    f"{int(np.argmax(infinite))} (diverged or overflowed)"
+                )
+            means[name], std = _mean_std(rms[use])
+            rows.append((name, means[name], std, int(use.sum()), int((~valid).sum()), notes))
         base = means.get(self.baseline) if self.baseline is not None else None
+        usable_base = base is not None and math.isfinite(base) and base > 0
         out = []
-        for name, mean, std, n_scored, n_warmup in rows:
-            ratio = mean / base if base else None
-            s = float(strehl(mean, self.wavelength_nm)) if self.unit == "nm" else None
-            out.append(ReplaySummary(name, mean, std, s, ratio, n_scored, n_warmup))
+        for name, mean, std, n_scored, n_warmup, notes in rows:
+            ratio = mean / base if usable_base and not math.isnan(mean) else None  # type: ignore[operator]
+            s = None
+            if self.unit == "nm" and not math.isnan(mean):
+                s = float(strehl(mean, self.wavelength_nm))
+            out.append(
+                ReplaySummary(name, mean, std, s, ratio, n_scored, n_warmup, "; ".join(notes))
+            )
         return out
 
     def __getitem__(self, name: str) -> ReplaySummary:
@@ -153,6 +185,8 @@ class ReplayResult:
         str
         """
         unit = self.unit
+        summary = self.summary()
+        with_notes = any(row.note for row in summary)
         header = [
             "predictor",
             f"WFE mean ({unit})",
@@ -162,18 +196,20 @@ class ReplayResult:
             "frames scored",
             "warm-up frames",
             *self.columns,
+            *(["note"] if with_notes else []),
         ]
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        for row in self.summary():
+        for row in summary:
             cells = [
                 row.name,
-                f"{row.mean_nm:.{digits}g}",
-                f"{row.std_nm:.{digits}g}",
+                _cell(row.mean_nm, digits),
+                _cell(row.std_nm, digits),
                 "n/a" if row.strehl is None else f"{100 * row.strehl:.2f} %",
                 "n/a" if row.ratio is None else f"{row.ratio:.3f}",
                 str(row.n_scored),
                 str(row.n_warmup),
                 *(_cell(values.get(row.name), digits) for values in self.columns.values()),
+                *([row.note] if with_notes else []),
             ]
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
@@ -215,7 +251,8 @@ class ReplayResult:
         Parameters
         ----------
         path : str or path-like
-            Destination file (replaced if it exists).
+            Destination file, replaced atomically if it exists (a failed write leaves
+            the old file whole).
 
         Returns
         -------
@@ -224,16 +261,14 @@ class ReplayResult:
         """
         path = Path(path)
         fields = list(ReplaySummary.__dataclass_fields__)
-        with path.open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow([*fields, "unit", "baseline", "wavelength_nm", *self.columns])
-            for row in self.summary():
-                values = ["" if getattr(row, f) is None else getattr(row, f) for f in fields]
-                extra = [c.get(row.name, "") for c in self.columns.values()]
-                writer.writerow(
-                    [*values, self.unit, self.baseline or "", self.wavelength_nm, *extra]
-                )
-        return path
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow([*fields, "unit", "baseline", "wavelength_nm", *self.columns])
+        for row in self.summary():
+            values = ["" if getattr(row, f) is None else getattr(row, f) for f in fields]
+            extra = [c.get(row.name, "") for c in self.columns.values()]
+            writer.writerow([*values, self.unit, self.baseline or "", self.wavelength_nm, *extra])
+        return atomic_write_text(path, buffer.getvalue())
 
     def to_dict(self) -> dict[str, Any]:
         """Summary and per-frame series as plain JSON-ready Python objects (NaN -> None)."""
@@ -271,24 +306,35 @@ class ReplayResult:
         Parameters
         ----------
         path : str or path-like
-            Destination file (replaced if it exists).
+            Destination file, replaced atomically if it exists (a failed write leaves
+            the old file whole).
 
         Returns
         -------
         pathlib.Path
             ``path``.
         """
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2, default=str))
-        return path
+        return atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, default=str))
+
+
+def _mean_std(values: np.ndarray) -> tuple[float, float]:
+    """Mean and standard deviation (ddof=0) of per-frame RMS values, without overflow."""
+    if values.size == 0:
+        return math.nan, math.nan
+    if not np.all(np.isfinite(values)):
+        return float(np.mean(values)), math.inf  # a diverged loop: inf frames are scored
+    # Squares of RMS values above ~1e154 overflow float64: scale those by the largest first.
+    peak = float(np.max(values))
+    if peak <= 1e150:
+        return float(np.mean(values)), float(np.std(values))
+    unit = values / peak
+    return float(np.mean(unit)) * peak, float(np.std(unit)) * peak
 
 
 def _cell(value: float | str | None, digits: int) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, str):
-        return value
-    return f"{value:.{digits}g}"
+    if value is None or isinstance(value, str):
+        return value or ""
+    return "n/a" if math.isnan(value) else f"{value:.{digits}g}"
 
 
 class _LazyPredictions(Mapping[str, np.ndarray]):
@@ -304,6 +350,37 @@ class _LazyPredictions(Mapping[str, np.ndarray]):
 
     def __len__(self) -> int:
         return len(self._predictors)
+
+
+# A real data set's prediction may carry an imaginary part of this relative size (rounding
+# of an FFT-based predictor); a larger one is a bug that would vanish from the RMS.
+_IMAGINARY_TOLERANCE = 1e-9
+
+
+def _checked_prediction(name: object, prediction: Any, truth: np.ndarray) -> np.ndarray:
+    """``prediction`` as a numeric array of the truth's shape, real for real data."""
+    if not isinstance(name, str):
+        raise ValueError(f"predictor names must be strings, got {name!r}")
+    prediction = np.asarray(prediction)
+    if prediction.dtype == bool or not np.issubdtype(prediction.dtype, np.number):
+        raise ValueError(
+            f"prediction {name!r} must be a numeric array, got dtype {prediction.dtype}"
+        )
+    if prediction.shape != truth.shape:
+        raise ValueError(
+            f"prediction {name!r} has shape {prediction.shape}, expected {truth.shape} (test data)"
+        )
+    if np.iscomplexobj(prediction) and not np.iscomplexobj(truth):
+        with np.errstate(invalid="ignore"):
+            imaginary = float(np.nanmax(np.abs(prediction.imag), initial=0.0))
+            real = float(np.nanmax(np.abs(prediction.real), initial=0.0))
+        if not imaginary <= _IMAGINARY_TOLERANCE * max(real, np.finfo(float).tiny):
+            raise ValueError(
+                f"prediction {name!r} is complex (imaginary parts up to {imaginary:.3g}) but "
+                "the test data are real: the predictor must return real values"
+            )
+        prediction = prediction.real
+    return prediction
 
 
 def score(
@@ -341,8 +418,9 @@ def score(
     Raises
     ------
     ValueError
-        For no predictions, an unknown ``baseline``, a prediction of the wrong shape, or
-        an ``eval_mask`` that does not fit (or is given for Modes).
+        For no predictions, an unknown ``baseline``, a prediction of the wrong shape or
+        not numeric, a complex prediction of real data, or an ``eval_mask`` that does not
+        fit (or is given for Modes).
 
     Examples
     --------
@@ -354,6 +432,12 @@ def score(
     [1.0, 1.0, 1.0]
     """
     wavelength_nm = check_positive(wavelength_nm, "wavelength_nm")
+    if not isinstance(truth, Screens | Modes):
+        raise ValueError(
+            f"the test data must be lf.Screens or lf.Modes, got {type(truth).__name__}"
+        )
+    if not isinstance(predictions, Mapping):
+        raise ValueError(f"predictions must map names to arrays, got {type(predictions).__name__}")
     if not predictions:
         raise ValueError("predictors is empty; pass at least one named predictor")
     if baseline is not None and baseline not in predictions:
@@ -374,13 +458,12 @@ def score(
     kept: dict[str, np.ndarray] = {}
     truth_array = np.asarray(truth.array)
     for name, prediction in predictions.items():
-        prediction = np.asarray(prediction)
-        if prediction.shape != truth_array.shape:
-            raise ValueError(
-                f"prediction {name!r} has shape {prediction.shape}, expected "
-                f"{truth_array.shape} (the test data)"
-            )
-        residual = truth_array - prediction
+        prediction = _checked_prediction(name, prediction, truth_array)
+        # float64 (complex128) whatever the inputs: float32 differences overflow above
+        # 3.4e38; an overflow beyond float64 gives inf, reported by the summary's note.
+        wide = np.complex128 if np.iscomplexobj(truth_array) else np.float64
+        with np.errstate(over="ignore", invalid="ignore"):
+            residual = np.subtract(truth_array, prediction, dtype=wide)
         if mask is not None:
             rms[name] = residual_rms(residual, mask, remove_tiptilt=remove_tiptilt)
         else:
@@ -445,11 +528,14 @@ def replay(
     Returns
     -------
     ReplayResult
+        ``info["decisions"][name]`` has the switches of a :class:`~lqgfourier.Supervised`
+        and the handovers of an adaptive PFC (their ``replay_info()``).
 
     Raises
     ------
     ValueError
-        For ``measurements`` that do not match ``test``, or as :func:`score`.
+        For a value of ``predictors`` without a ``predict`` method, ``measurements`` that
+        do not match ``test``, or as :func:`score`.
 
     Examples
     --------
@@ -462,8 +548,22 @@ def replay(
     >>> res.rms_nm["integrator"].shape, int(res["integrator"].n_warmup)
     ((1000,), 2)
     """
+    if not isinstance(test, Screens | Modes):
+        raise ValueError(
+            f"test must be lf.Screens or lf.Modes, got {type(test).__name__}; wrap arrays "
+            "with lf.Screens(phase, dt=..., diameter=...) or lf.Modes(values, dt=...)"
+        )
     if not isinstance(predictors, Mapping):
         predictors = {type(predictors).__name__.lower(): predictors}
+    for name, p in predictors.items():
+        if not isinstance(name, str):
+            raise ValueError(f"predictor names must be strings, got {name!r}")
+        if not callable(getattr(p, "predict", None)):
+            raise ValueError(
+                f"predictors[{name!r}] is {type(p).__name__} {p!r}, not a predictor (it has "
+                "no predict method); pass fitted predictors, e.g. "
+                "{'integrator': lf.Integrator(lag=2).fit(train)}"
+            )
     if baseline == "auto":
         baseline = "integrator" if "integrator" in predictors else next(iter(predictors), None)
     if measurements is None:
@@ -480,7 +580,7 @@ def replay(
     # full-size prediction array is alive at once.
     predictions = _LazyPredictions(predictors, measurements)
     info = {"predictors": {name: repr(p) for name, p in predictors.items()}}
-    return score(
+    result = score(
         test,
         predictions,
         eval_mask=eval_mask,
@@ -491,3 +591,10 @@ def replay(
         common_frames=common_frames,
         info=info,
     )
+    # Supervisors and adaptive predictors report what they decided while predicting
+    # (switches, handovers): info["decisions"][name].
+    hooks = {name: getattr(p, "replay_info", None) for name, p in predictors.items()}
+    decisions = {name: hook() for name, hook in hooks.items() if callable(hook)}
+    if any(decisions.values()):
+        result.info["decisions"] = {name: d for name, d in decisions.items() if d}
+    return result

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io as _io
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -15,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..io.atomic import atomic_write_text
+from ..io.atomic import _pid_alive, _with_path, atomic_write_text
 from .run import run_one, simulate_truth
-from .spec import RunSpec, row_columns
+from .spec import _META, RunSpec, row_columns
 from .sweep_config import SweepConfig, load_sweep_config
 
 __all__ = ["EXECUTORS", "SweepResult", "read_sweep_csv", "run_sweep"]
@@ -27,6 +29,10 @@ EXECUTORS = ("process", "dask", "serial")
 
 
 """Where the runs execute: a local process pool, Dask distributed, or this process."""
+
+
+# A run key (spec.run_key): 16 hexadecimal digits.
+_RUN_KEY = re.compile(r"[0-9a-f]{16}")
 
 
 # Columns read back as text even when they look like numbers.
@@ -63,8 +69,8 @@ def _parse(column: str, text: str | None) -> Any:
 def read_sweep_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Rows of a sweep CSV, numbers parsed back (empty cells are None).
 
-    A truncated last line (a crash while writing) and rows without a run key are left
-    out; a missing or empty file has no rows.
+    A truncated last line (a crash while writing, no line end) is left out; a missing or
+    empty file has no rows.
 
     Parameters
     ----------
@@ -75,26 +81,62 @@ def read_sweep_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     -------
     list of dict
         One dict per row, column name to value.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, for a file that is not a sweep CSV (not UTF-8 text, without
+        the columns every sweep row has: ``run_key``, ``status``, ``error``, ...) or a
+        corrupt one (a row of the wrong length, without a 16-digit run key or with an
+        unknown status): such a file is never rewritten.
     """
     header, rows = _read_raw(Path(path))
     return [{c: _parse(c, row.get(c)) for c in header} for row in rows]
 
 
 def _read_raw(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not a sweep CSV; remove it or choose another --out")
     if not path.is_file() or path.stat().st_size == 0:
         return [], []
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(
+            f"{path} is not a sweep CSV (not UTF-8 text); move it away or choose another "
+            "output folder: the sweep will not overwrite it"
+        ) from None
     if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]  # the last line was cut short
-    reader = csv.reader(_io.StringIO(text))
-    header = next(reader, [])
+        text = text[: text.rfind("\n") + 1]  # the last line was cut short by a crash
+    try:
+        lines = list(csv.reader(_io.StringIO(text)))
+    except csv.Error as error:
+        raise ValueError(f"{path} is not a readable sweep CSV ({error}); move it away") from None
+    header = lines[0] if lines else []
+    missing = [column for column in _META if column not in header]
+    if header and missing:
+        raise ValueError(
+            f"{path} is not a sweep CSV (it has no {', '.join(missing)} column"
+            f"{'s' if len(missing) > 1 else ''}): it was not written by lqgfourier sweep; "
+            "move it away or choose another output folder, the sweep will not overwrite it"
+        )
     rows = []
-    for cells in reader:
-        if len(cells) != len(header):
+    for number, cells in enumerate(lines[1:], start=2):
+        if not cells:
             continue
-        row = dict(zip(header, cells, strict=True))
-        if row.get("run_key") and row.get("status") in ("ok", "error"):
-            rows.append(row)
+        row = dict(zip(header, cells, strict=False))
+        if (
+            len(cells) != len(header)
+            or not _RUN_KEY.fullmatch(row.get("run_key", ""))
+            or row.get("status") not in ("ok", "error")
+        ):
+            raise ValueError(
+                f"{path} line {number} is not a sweep row ({len(cells)} cells for "
+                f"{len(header)} columns, run_key {row.get('run_key')!r}, status "
+                f"{row.get('status')!r}): the file is corrupt or was edited; fix or move it, "
+                "the sweep will not drop its rows"
+            )
+        rows.append(row)
     return header, rows
 
 
@@ -114,6 +156,7 @@ class _CsvLog:
             writer.writeheader()
             writer.writerows(rows)
             atomic_write_text(path, buffer.getvalue())
+        self.path = path
         self.columns = merged
         self.rows = rows
         self._handle = path.open("a", newline="", encoding="utf-8")
@@ -122,9 +165,13 @@ class _CsvLog:
         )
 
     def write(self, row: Mapping[str, Any]) -> None:
-        self._writer.writerow({key: _format(value) for key, value in row.items()})
-        self._handle.flush()
-        os.fsync(self._handle.fileno())
+        try:
+            self._writer.writerow({key: _format(value) for key, value in row.items()})
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+        except OSError as error:
+            # A cut-off line at the end is dropped and its run redone on the next resume.
+            raise _with_path(error, self.path) from None
 
     def close(self) -> None:
         self._handle.close()
@@ -402,21 +449,97 @@ def _process_pool(
     from concurrent.futures import ProcessPoolExecutor, as_completed, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    pool = ProcessPoolExecutor(max_workers=n_workers)
+    pool = ProcessPoolExecutor(
+        max_workers=n_workers, initializer=_worker_setup, initargs=(os.getpid(),)
+    )
     try:
         if cache:
-            wait([pool.submit(_warm, s, cache) for s in _unique_atmospheres(todo)])
-        futures = [pool.submit(run_one, spec, cache=cache) for spec in todo]
+            wait([pool.submit(_busy, _warm, s, cache) for s in _unique_atmospheres(todo)])
+        futures = [pool.submit(_busy, run_one, spec, cache=cache) for spec in todo]
         for future in as_completed(futures):
             try:
                 yield future.result()
             except BrokenProcessPool:
                 yield None  # the worker died (killed, out of memory): no row, rerun later
     except BaseException:
-        # Ctrl-C or an error here: cancel what has not started; the rows written stay.
-        pool.shutdown(wait=False, cancel_futures=True)
+        # Ctrl-C, SIGTERM (the CLI turns it into an exception) or an error here: cancel
+        # what has not started and end the running workers; the rows written stay.
+        _end_pool(pool)
         raise
     pool.shutdown(wait=True)
+
+
+# How often a pool worker checks that the sweep that started it is still there, and how
+# long it gives its run to clean up (temporary files) once told to stop.
+_PARENT_POLL_S = 0.5
+_GRACE_S = 2.0
+
+
+def _worker_setup(parent_pid: int) -> None:
+    """Initialise a pool worker: leave Ctrl-C to the parent, die with the parent.
+
+    SIGTERM (sent by the parent as it ends the pool) and the parent's death (even by
+    SIGKILL, which leaves it no say) both raise ``KeyboardInterrupt`` in the worker's
+    run, so that its ``finally`` blocks remove the temporary files it was writing; the
+    worker process exits a moment later whatever the run does.
+    """
+    import _thread
+    import signal
+    import threading
+    import time
+
+    # Ctrl-C reaches the whole process group; the parent cancels the runs and ends the
+    # workers, which must not print a traceback each.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stopping = threading.Event()
+
+    def on_term(signum: int, frame: Any) -> None:
+        if stopping.is_set():
+            return
+        stopping.set()
+        if not _BUSY:
+            os._exit(128 + signum)  # waiting for work: nothing to clean up, no traceback
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    first_parent = os.getppid()
+
+    def watch() -> None:
+        while not stopping.wait(_PARENT_POLL_S):
+            if os.getppid() != first_parent or not _pid_alive(parent_pid):
+                _thread.interrupt_main(signal.SIGTERM)  # runs on_term in the main thread
+                break
+        time.sleep(_GRACE_S)
+        os._exit(128 + signal.SIGTERM)
+
+    threading.Thread(target=watch, name="lqgfourier-parent-watch", daemon=True).start()
+
+
+_BUSY = False  # in a pool worker: whether a run is in progress
+
+
+def _busy(function: Any, *args: Any, **kwargs: Any) -> Any:
+    """Call ``function`` in a pool worker, marked busy (see :func:`_worker_setup`)."""
+    global _BUSY
+    _BUSY = True
+    try:
+        return function(*args, **kwargs)
+    finally:
+        _BUSY = False
+
+
+def _end_pool(pool: Any) -> None:
+    """Cancel the pending runs of a process pool and end its running workers now."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        with contextlib.suppress(Exception):
+            worker.terminate()
+    for worker in workers:
+        with contextlib.suppress(Exception):
+            worker.join(timeout=5)
+            if worker.is_alive():
+                worker.kill()
 
 
 def _dask(

@@ -137,6 +137,8 @@ def load_sweep_config(path: str | os.PathLike[str]) -> SweepConfig:
     [1, 2, 3]
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not a sweep config (a TOML file)")
     if not path.is_file():
         raise FileNotFoundError(f"no such sweep config: {path}")
     try:

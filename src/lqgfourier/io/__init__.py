@@ -2,7 +2,13 @@
 formats.
 """
 
-from .atomic import atomic_save_npy, atomic_write_json, atomic_write_text, read_json
+from .atomic import (
+    atomic_save_npy,
+    atomic_write_json,
+    atomic_write_text,
+    read_json,
+    remove_stale_temporaries,
+)
 from .dataset import (
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -26,6 +32,7 @@ __all__ = [
     "load_modes",
     "load_npy",
     "read_json",
+    "remove_stale_temporaries",
     "save_dataset",
     "sidecar_path",
     "stream_npy",

@@ -1,10 +1,19 @@
-"""Atomic file writes: a temporary file in the same folder, fsync, then ``os.replace``."""
+"""Atomic file writes: a temporary file in the same folder, fsync, then ``os.replace``.
+
+Each temporary file is named after its destination and its writer,
+``.NAME.PID@HOST.RANDOM.tmp``, so that one left behind by a killed process is recognised
+and removed at the next write (:func:`remove_stale_temporaries`).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
+import shutil
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,7 +21,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_save_npy", "atomic_write_json", "atomic_write_text", "read_json"]
+__all__ = [
+    "atomic_save_npy",
+    "atomic_write_json",
+    "atomic_write_text",
+    "read_json",
+    "remove_stale_temporaries",
+]
 
 
 PathLike = str | os.PathLike[str]
@@ -25,11 +40,127 @@ def _file_mode() -> int:
     return 0o666 & ~umask
 
 
+_NO_SPACE = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+# .NAME.PID@HOST.RANDOM.tmp; mkstemp's RANDOM is 8 characters of [a-z0-9_].
+_TEMP_NAME = re.compile(r"^\.(?P<target>.+)\.(?P<pid>\d+)@(?P<host>.+)\.(?P<rand>\w+)\.tmp$")
+
+
+def _host() -> str:
+    return re.sub(r"[^\w.-]", "_", socket.gethostname() or "localhost")
+
+
 def _temp_path(path: Path) -> Path:
     # Same folder as the destination: os.replace is atomic only within one file system.
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    remove_stale_temporaries(path.parent, target=path.name)
+    prefix = f".{path.name}.{os.getpid()}@{_host()}."
+    try:
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
+    except OSError as error:
+        raise _with_path(error, path) from None
     os.close(fd)
     return Path(name)
+
+
+def _pid_alive(pid: int) -> bool:
+    if os.name == "nt":  # os.kill would terminate the process there: never guess
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. EPERM: the process exists but belongs to someone else
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: PathLike, *, target: str | None = None) -> list[Path]:
+    """Delete the temporary files that killed writers of this package left in ``folder``.
+
+    A temporary file is stale when its name says it was written by a process of this
+    host that no longer runs. Files of live processes, of other hosts (a shared folder)
+    and files of other names are left alone.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        The folder to clean; a missing folder has nothing to clean.
+    target : str, optional
+        Only the temporary files of this destination name (e.g. ``"run.npy"``).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files deleted.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from lqgfourier.io import remove_stale_temporaries
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> dead = folder / ".run.npy.999999999@nohost.abcdefgh.tmp"  # another host: kept
+    >>> _ = dead.write_bytes(b"")
+    >>> remove_stale_temporaries(folder)
+    []
+    """
+    folder = Path(folder)
+    try:
+        names = [entry.name for entry in os.scandir(folder) if entry.name.endswith(".tmp")]
+    except OSError:  # missing, not a folder, unreadable: nothing we may clean
+        return []
+    host = _host()
+    removed = []
+    for name in names:
+        match = _TEMP_NAME.match(name)
+        if match is None or match["host"] != host:
+            continue
+        if target is not None and match["target"] != target:
+            continue
+        if _pid_alive(int(match["pid"])):
+            continue
+        with contextlib.suppress(OSError):  # gone already, or a read-only folder
+            (folder / name).unlink()
+            removed.append(folder / name)
+    return removed
+
+
+def _size(n_bytes: float) -> str:
+    for unit in ("bytes", "kB", "MB", "GB", "TB", "PB"):
+        if abs(n_bytes) < 1000 or unit == "PB":
+            return f"{n_bytes:.0f} {unit}" if unit == "bytes" else f"{n_bytes:.3g} {unit}"
+        n_bytes /= 1000
+    raise AssertionError("unreachable")
+
+
+def _free_bytes(folder: Path) -> int | None:
+    for candidate in (folder, *folder.parents):
+        if candidate.is_dir():
+            try:
+                return shutil.disk_usage(candidate).free
+            except OSError:
+                return None
+    return None
+
+
+def _with_path(error: OSError, path: Path, needed: int | None = None) -> OSError:
+    """``error`` with a message naming ``path`` (and, for a full disk, the space)."""
+    if error.errno in _NO_SPACE:
+        free = _free_bytes(path.parent)
+        sizes = []
+        if needed is not None:
+            sizes.append(f"needs {_size(needed)}")
+        if free is not None:
+            sizes.append(f"{_size(free)} free")
+        detail = f" ({', '.join(sizes)})" if sizes else ""
+        message = (
+            f"no space left on the device of {path.parent} to write {path.name}{detail}; "
+            "free some space or write to another folder"
+        )
+        return OSError(error.errno, message, str(path))
+    if error.filename is None:
+        return OSError(error.errno, f"{error.strerror or error} ({path})", str(path))
+    return error
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -61,6 +192,9 @@ def _atomic_handle(path: PathLike, mode: str) -> Iterator[Any]:
             handle.flush()
             os.fsync(handle.fileno())
         _commit(tmp, path)
+    except OSError as error:
+        tmp.unlink(missing_ok=True)
+        raise _with_path(error, path) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..core.data import DataSet, Modes, Screens
-from .atomic import PathLike, _json_default, atomic_write_json, read_json
+from .atomic import PathLike, _json_default, _with_path, atomic_write_json, read_json
 from .npy import file_sha256, load_npy, stream_npy
 
 __all__ = [
@@ -126,14 +126,31 @@ def save_dataset(
     """
     meta = _sidecar_fields(data, provenance)
     frames = _frames_path(path)
-    frames.parent.mkdir(parents=True, exist_ok=True)
+    sidecar = frames.with_suffix(".json")
+    try:
+        frames.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise _with_path(error, frames) from None
     array = data.array
-    frames.with_suffix(".json").unlink(missing_ok=True)
-    with stream_npy(frames, array.shape, dtype=array.dtype) as out:
+    writer = stream_npy(frames, array.shape, dtype=array.dtype)
+    try:
+        out = writer.array
         block = max(1, (64 << 20) // max(1, array[:1].nbytes))
         for start in range(0, array.shape[0], block):
             out[start : start + block] = array[start : start + block]
-    _write_sidecar_fields(frames, meta)
+    except BaseException:
+        writer.abort()
+        raise
+
+    def describe(tmp: Path) -> None:
+        load_npy(tmp, shape=tuple(meta["shape"]), dtype=meta["dtype"])
+        meta["sha256"] = file_sha256(tmp)
+        # An old sidecar must never describe the new frames: it goes just before they
+        # replace the old ones, so a failed or interrupted save leaves the old pair whole.
+        sidecar.unlink(missing_ok=True)
+
+    writer.commit(before_replace=describe)
+    atomic_write_json(sidecar, meta)
     return frames
 
 
@@ -286,6 +303,8 @@ def load_dataset(path: PathLike, *, mmap: bool = True, verify: bool = False) -> 
         raise ValueError(f"{sidecar} is corrupt: bad dtype ({error})") from None
     try:
         array = load_npy(frames, mmap=mmap, shape=shape, dtype=dtype)
+        # Read into RAM, the array is ours alone: read-only, Screens / Modes need not copy it.
+        array.flags.writeable = False
     except ValueError as error:
         raise ValueError(
             f"{error} (the frames do not match their sidecar {sidecar.name})"
@@ -299,16 +318,22 @@ def load_dataset(path: PathLike, *, mmap: bool = True, verify: bool = False) -> 
             )
     kind = meta.get("kind")
     dt = _require(meta, "dt", (int, float), sidecar)
-    if kind == "screens":
-        if len(shape) != 3:
-            raise ValueError(f"{sidecar} is corrupt: screens need a 3-D shape, got {shape}")
-        diameter = _require(meta, "diameter", (int, float), sidecar)
-        pupil = _decode_pupil(meta.get("pupil"), shape[1], sidecar)
-        if pupil is None:
-            return Screens(array, dt=dt, diameter=diameter)
-        return Screens(array, dt=dt, diameter=diameter, pupil=pupil)
-    if kind == "modes":
-        names = _require(meta, "names", list, sidecar)
-        unit = _require(meta, "unit", str, sidecar)
-        return Modes(array, dt=dt, names=tuple(names), unit=unit)
+    try:
+        if kind == "screens":
+            if len(shape) != 3:
+                raise ValueError(f"{sidecar} is corrupt: screens need a 3-D shape, got {shape}")
+            diameter = _require(meta, "diameter", (int, float), sidecar)
+            pupil = _decode_pupil(meta.get("pupil"), shape[1], sidecar)
+            if pupil is None:
+                return Screens(array, dt=dt, diameter=diameter)
+            return Screens(array, dt=dt, diameter=diameter, pupil=pupil)
+        if kind == "modes":
+            names = _require(meta, "names", list, sidecar)
+            unit = _require(meta, "unit", str, sidecar)
+            return Modes(array, dt=dt, names=tuple(names), unit=unit)
+    except ValueError as error:
+        if str(sidecar) in str(error):
+            raise
+        # The frames or the sidecar hold values Screens / Modes refuse (NaN, dt <= 0, ...).
+        raise ValueError(f"{frames} (with {sidecar.name}): {error}") from None
     raise ValueError(f"{sidecar} is corrupt: unknown kind {kind!r} (expected screens or modes)")

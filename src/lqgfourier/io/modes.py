@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ import numpy as np
 
 from ..core.data import Modes
 from ..core.validation import check_positive
+from .npy import load_npy
 
 __all__ = ["load_modes"]
 
@@ -49,10 +51,26 @@ def _pick(available: Sequence[str], key: str | None, path: Path, what: str) -> s
     raise ValueError(f"{path.name} holds several {what}s {list(available)}; choose one with key=")
 
 
+def _unreadable(path: Path, what: str, error: BaseException | Warning | str) -> ValueError:
+    detail = " ".join(str(error).split()) or type(error).__name__
+    return ValueError(f"{path} is not a readable {what} file (truncated or corrupt?): {detail}")
+
+
 def _read_npz(path: Path, key: str | None) -> Any:
-    with np.load(path, allow_pickle=False) as archive:
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except Exception as error:  # BadZipFile, EOFError, pickled content, ...
+        raise _unreadable(path, ".npz", error) from None
+    if isinstance(archive, np.ndarray):  # a .npy file under a .npz name: its one array
+        if key is not None:
+            raise ValueError(f"{path.name} holds a single array (a .npy file); drop key=")
+        return archive
+    with archive:
         name = _pick(list(archive.files), key, path, "array")
-        return archive[name]
+        try:
+            return archive[name]
+        except Exception as error:  # a bad CRC or a cut-off member
+            raise _unreadable(path, ".npz", error) from None
 
 
 def _read_fits(path: Path, key: str | None) -> Any:
@@ -62,7 +80,23 @@ def _read_fits(path: Path, key: str | None) -> Any:
         raise ValueError(
             "reading FITS needs astropy: pip install astropy (it comes with hcipy)"
         ) from None
-    with fits.open(path, memmap=False) as hdus:
+    # astropy warns (and logs to stderr) about a truncated file, then may fail or not:
+    # a warning that says so is an error here, the others are noise for the user.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        array = _read_fits_hdus(fits, path, key)
+    for warning in caught:
+        if "truncat" in str(warning.message).lower():
+            raise _unreadable(path, "FITS", warning.message)
+    return array
+
+
+def _read_fits_hdus(fits: Any, path: Path, key: str | None) -> Any:
+    try:
+        hdus = fits.open(path, memmap=False)
+    except Exception as error:  # OSError, gzip errors, ValueError on odd headers
+        raise _unreadable(path, "FITS", error) from None
+    with hdus:
         if key is not None:
             index: int | str = int(key) if key.isdigit() else key
             try:
@@ -70,18 +104,33 @@ def _read_fits(path: Path, key: str | None) -> Any:
             except (KeyError, IndexError):
                 names = [h.name for h in hdus]
                 raise ValueError(f"{path.name} has no HDU {key!r}; it has {names}") from None
+            except Exception as error:
+                raise _unreadable(path, "FITS", error) from None
         else:
-            with_data = [h for h in hdus if getattr(h, "data", None) is not None]
-            if not with_data:
-                raise ValueError(f"{path.name} has no HDU with data")
-            hdu = with_data[0]
-        data = hdu.data
-        if data is None:
+            hdu = None
+        try:
+            # Reading the data is where a truncated file fails (astropy reshapes it).
+            if hdu is None:
+                with_data = [h for h in hdus if getattr(h, "data", None) is not None]
+                if not with_data:
+                    raise _NoData
+                hdu = with_data[0]
+            data = hdu.data
+            if data is not None and getattr(data.dtype, "names", None):
+                # A table HDU: one column per mode, in the table's order.
+                return np.stack([np.asarray(data[name]) for name in data.dtype.names], axis=1)
+            array = None if data is None else np.array(data)
+        except _NoData:
+            raise ValueError(f"{path.name} has no HDU with data") from None
+        except Exception as error:
+            raise _unreadable(path, "FITS", error) from None
+        if array is None:
             raise ValueError(f"HDU {key!r} of {path.name} holds no data")
-        if getattr(data.dtype, "names", None):
-            # A table HDU: one column per mode, in the table's order.
-            return np.stack([np.asarray(data[name]) for name in data.dtype.names], axis=1)
-        return np.array(data)
+        return array
+
+
+class _NoData(Exception):
+    """A FITS file without an HDU holding data."""
 
 
 def _read_hdf5(path: Path, key: str | None) -> Any:
@@ -89,13 +138,23 @@ def _read_hdf5(path: Path, key: str | None) -> Any:
         import h5py
     except ImportError:
         raise ValueError("reading HDF5 needs h5py: pip install h5py") from None
-    with h5py.File(path, "r") as handle:
+    try:
+        handle = h5py.File(path, "r")
+    except Exception as error:  # h5py raises OSError for truncated or foreign files
+        raise _unreadable(path, "HDF5", error) from None
+    with handle:
         names: list[str] = []
-        handle.visititems(
-            lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None
-        )
+        try:
+            handle.visititems(
+                lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None
+            )
+        except Exception as error:
+            raise _unreadable(path, "HDF5", error) from None
         name = _pick(names, key.lstrip("/") if key else None, path, "dataset")
-        return np.asarray(handle[name][()])
+        try:
+            return np.asarray(handle[name][()])
+        except Exception as error:
+            raise _unreadable(path, "HDF5", error) from None
 
 
 def _read_sav(path: Path, key: str | None) -> Any:
@@ -104,7 +163,7 @@ def _read_sav(path: Path, key: str | None) -> Any:
     try:
         content = readsav(str(path), python_dict=True)
     except Exception as error:  # scipy raises several kinds on a bad file
-        raise ValueError(f"{path.name} is not a readable IDL .sav file: {error}") from None
+        raise _unreadable(path, "IDL .sav", error) from None
     if key is None:
         return content[_pick(sorted(content), None, path, "variable")]
     # "b.dttcentroids" reaches a field of an IDL structure, as in Keck's telemetry files.
@@ -127,7 +186,7 @@ def load_modes(
     key: str | None = None,
     names: Sequence[str] | None = None,
     unit: str = "nm",
-    transpose: bool = False,
+    transpose: bool | None = None,
 ) -> Modes:
     """Load a modal time series from ``.npy``, ``.npz``, FITS, HDF5 or IDL ``.sav``.
 
@@ -147,7 +206,10 @@ def load_modes(
     unit : str, optional
         Unit of the values (default ``"nm"``).
     transpose : bool, optional
-        The file stores ``(n_modes, n_frames)``: transpose it.
+        True: the file stores ``(n_modes, n_frames)``, transpose it; False: it stores
+        ``(n_frames, n_modes)``. Default (None): ``(n_frames, n_modes)``, but an array
+        with fewer rows than columns is refused as ambiguous (it is more often
+        ``(n_modes, n_frames)`` telemetry than a few frames of many modes).
 
     Returns
     -------
@@ -159,9 +221,10 @@ def load_modes(
     FileNotFoundError
         If ``path`` does not exist.
     ValueError
-        For an unknown suffix, a missing reader (astropy, h5py), an ambiguous or
-        missing ``key``, an array that is not 1-D or 2-D, non-numeric or non-finite
-        values, or ``dt <= 0``.
+        Naming the file: an unknown suffix, a truncated or corrupt file, a missing
+        reader (astropy, h5py), an ambiguous or missing ``key``, an array that is not
+        1-D or 2-D, fewer frames than modes without ``transpose``, non-numeric or
+        non-finite values, or ``dt <= 0``.
 
     Examples
     --------
@@ -183,10 +246,8 @@ def load_modes(
     if kind == "npy":
         if key is not None:
             raise ValueError(f"key= does not apply to a .npy file ({path.name})")
-        try:
-            raw = np.load(path, allow_pickle=False)
-        except ValueError as error:
-            raise ValueError(f"{path.name} is not a readable .npy file: {error}") from None
+        # load_npy refuses truncated files and pickles, naming the file.
+        raw = load_npy(path, mmap=False)
     elif kind == "npz":
         raw = _read_npz(path, key)
     elif kind == "fits":
@@ -201,6 +262,8 @@ def load_modes(
             f"{path.name}{'' if key is None else f'[{key}]'} is not a numeric array "
             f"(dtype {values.dtype}); choose a numeric array with key="
         )
+    if transpose not in (None, True, False):
+        raise ValueError(f"transpose must be True, False or None, got {transpose!r}")
     if transpose:
         values = values.T
     if values.ndim == 1:
@@ -210,6 +273,17 @@ def load_modes(
             f"{path.name} holds an array of shape {values.shape}; modal telemetry must be "
             "(n_frames, n_modes) or (n_frames,): select or reshape it first"
         )
-    if names is None:
-        return Modes(values, dt=dt, unit=unit)
-    return Modes(values, dt=dt, names=tuple(names), unit=unit)
+    if transpose is None and values.shape[0] < values.shape[1]:
+        rows, columns = values.shape
+        raise ValueError(
+            f"{path.name} holds shape {values.shape}: {rows} frames of {columns} modes? "
+            "Modal telemetry is (n_frames, n_modes): if the file stores (n_modes, "
+            "n_frames) pass transpose=True (--transpose), if it really has fewer frames "
+            "than modes pass transpose=False (--no-transpose)"
+        )
+    try:
+        if names is None:
+            return Modes(values, dt=dt, unit=unit)
+        return Modes(values, dt=dt, names=names, unit=unit)  # type: ignore[arg-type]
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None

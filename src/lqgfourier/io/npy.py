@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
-from .atomic import PathLike, _commit, _temp_path
+from .atomic import PathLike, _commit, _free_bytes, _temp_path, _with_path
 
 __all__ = ["NpyStreamWriter", "file_sha256", "load_npy", "stream_npy"]
 
@@ -20,11 +22,40 @@ __all__ = ["NpyStreamWriter", "file_sha256", "load_npy", "stream_npy"]
 _HASH_CHUNK = 1 << 24  # 16 MiB per read keeps hashing memory-flat on huge files
 
 
+# posix_fallocate's answers for "this file system cannot reserve": check the free space.
+_NO_FALLOCATE = {errno.EINVAL, errno.ENOSYS, getattr(errno, "EOPNOTSUPP", errno.EINVAL)}
+
+
+def _reserve(path: Path, n_bytes: int, destination: Path) -> None:
+    """Allocate ``n_bytes`` for ``path`` now, so that writing through a memmap cannot fail.
+
+    A memmap of a sparse file allocates its blocks as pages are written back: on a full
+    disk that kills the process with SIGBUS, without a message. Reserved blocks turn a
+    full disk into an ``OSError`` here, before any frame is computed.
+    """
+    # Checked first as well: a hopeless reservation would fill the disk before failing.
+    free = _free_bytes(path.parent)
+    if free is not None and free < n_bytes:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(destination))
+    fallocate = getattr(os, "posix_fallocate", None)
+    if fallocate is None or n_bytes == 0:
+        return  # no reservation possible (macOS): the free space was checked
+    with open(path, "r+b") as handle:
+        try:
+            fallocate(handle.fileno(), 0, n_bytes)
+        except OSError as error:
+            # A file system that cannot reserve (some network ones): the check above stands.
+            if error.errno not in _NO_FALLOCATE:
+                raise
+
+
 class NpyStreamWriter:
     """Fill a ``.npy`` file frame by frame through a memmap, then move it into place.
 
-    The file is created at a temporary path in the destination folder, exposed as a
-    writable :class:`numpy.memmap` of the final shape, and moved to ``path`` only by
+    The file is created at a temporary path in the destination folder, its whole size
+    reserved on disk at once (so a full disk is an ``OSError`` here, not a crash while
+    writing), exposed as a writable :class:`numpy.memmap` of the final shape, and moved
+    to ``path`` only by
     :meth:`commit`; :meth:`abort` (or an exception inside the ``with`` block) deletes
     it. RAM use is independent of the file size: write blocks of frames and let the
     operating system page them out.
@@ -66,14 +97,24 @@ class NpyStreamWriter:
                 f"cannot write {self.path}: folder {self.path.parent} does not exist; create it"
             )
         self.tmp_path: Path | None = _temp_path(self.path)
+        n_bytes = math.prod(self.shape) * self.dtype.itemsize
         try:
             self._array: np.memmap | None = np.lib.format.open_memmap(
                 self.tmp_path, mode="w+", dtype=self.dtype, shape=self.shape
             )
+            _reserve(self.tmp_path, os.path.getsize(self.tmp_path), self.path)
+        except OSError as error:
+            self._discard()
+            raise _with_path(error, self.path, needed=n_bytes) from None
         except BaseException:
+            self._discard()
+            raise
+
+    def _discard(self) -> None:
+        self._array = None
+        if self.tmp_path is not None:
             self.tmp_path.unlink(missing_ok=True)
             self.tmp_path = None
-            raise
 
     @property
     def array(self) -> np.memmap:
@@ -82,8 +123,20 @@ class NpyStreamWriter:
             raise ValueError(f"the stream to {self.path} is closed (committed or aborted)")
         return self._array
 
-    def commit(self) -> Path:
-        """Flush the data, close the memmap and move the file to :attr:`path`."""
+    def commit(self, *, before_replace: Callable[[Path], None] | None = None) -> Path:
+        """Flush the data, close the memmap and move the file to :attr:`path`.
+
+        Parameters
+        ----------
+        before_replace : callable, optional
+            Called with the temporary file, complete and on disk, just before it replaces
+            :attr:`path` (e.g. to checksum it); if it raises, nothing is replaced.
+
+        Returns
+        -------
+        pathlib.Path
+            :attr:`path`.
+        """
         array = self.array
         tmp = self.tmp_path
         if tmp is None:  # unreachable: _array and tmp_path are cleared together
@@ -96,21 +149,23 @@ class NpyStreamWriter:
         if mm is not None:
             with contextlib.suppress(BufferError, ValueError):
                 mm.close()
-        with open(tmp, "rb+") as handle:
-            os.fsync(handle.fileno())
         self.tmp_path = None
         try:
+            with open(tmp, "rb+") as handle:
+                os.fsync(handle.fileno())
+            if before_replace is not None:
+                before_replace(tmp)
             return _commit(tmp, self.path)
+        except OSError as error:
+            tmp.unlink(missing_ok=True)
+            raise _with_path(error, self.path) from None
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
 
     def abort(self) -> None:
         """Discard the temporary file; the destination is left untouched."""
-        self._array = None
-        if self.tmp_path is not None:
-            self.tmp_path.unlink(missing_ok=True)
-            self.tmp_path = None
+        self._discard()
 
     def __enter__(self) -> np.memmap:
         return self.array

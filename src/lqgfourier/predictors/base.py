@@ -198,7 +198,8 @@ class BasePredictor:
         NotFittedError
             Before :meth:`fit`.
         ValueError
-            For data that does not match the training data.
+            For data that does not match the training data: another kind, frame shape,
+            ``dt``, grid diameter or pupil (Screens), unit or mode names (Modes).
         """
         self._check_predict_data(data)
         return self._predict(data)
@@ -328,6 +329,9 @@ class BasePredictor:
             self.diameter_ = data.diameter
             self.pupil_ = data.pupil
             self.mode_grid_ = ModeGrid.identity(data.n, data.diameter)
+        else:
+            self.names_ = data.names
+            self.unit_ = data.unit
 
     def _check_fitted(self) -> None:
         if not getattr(self, "fitted_", False):
@@ -352,6 +356,42 @@ class BasePredictor:
             raise ValueError(
                 f"data has dt={data.dt:g} s but the predictor was fitted with "
                 f"dt={self.dt_:g} s; refit on data at this frame rate"
+            )
+        if isinstance(data, Screens):
+            self._check_same_grid(data)
+        else:
+            self._check_same_modes(data)
+
+    def _check_same_grid(self, data: Screens) -> None:
+        # The same pixel count on another diameter is another set of spatial frequencies
+        # (the wind moves by other fractions of the grid per frame).
+        diameter = getattr(self, "diameter_", None)
+        if diameter is not None and not np.isclose(data.diameter, diameter, rtol=1e-9, atol=0):
+            raise ValueError(
+                f"data has diameter={data.diameter:g} m but the predictor was fitted on "
+                f"{diameter:g} m; refit on data of this grid"
+            )
+        pupil = getattr(self, "pupil_", None)
+        if pupil is not None and not np.array_equal(data.pupil, pupil):
+            differ = int(np.count_nonzero(data.pupil != pupil))
+            raise ValueError(
+                f"data has another pupil than the training data ({int(data.pupil.sum())} "
+                f"pixels against {int(pupil.sum())}, {differ} pixels differ); refit on "
+                "data with this pupil"
+            )
+
+    def _check_same_modes(self, data: Modes) -> None:
+        unit = getattr(self, "unit_", None)
+        if unit is not None and data.unit != unit:
+            raise ValueError(
+                f"data are in {data.unit!r} but the predictor was fitted on {unit!r}; "
+                "convert them to the training unit"
+            )
+        names = getattr(self, "names_", None)
+        if names is not None and tuple(data.names) != tuple(names):
+            raise ValueError(
+                f"data have modes {list(data.names)} but the predictor was fitted on "
+                f"{list(names)}; pass the columns in the training order"
             )
 
     def _check_frame(self, frame: np.ndarray) -> np.ndarray:

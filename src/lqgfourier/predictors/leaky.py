@@ -70,6 +70,31 @@ def leaky_integrator_coefficients(
     return b, a
 
 
+# A pole this close to the unit circle is a marginal loop: it rings for ever.
+_STABLE_RADIUS = 1.0 - 1e-12
+
+
+def _spectral_radius(a: np.ndarray) -> float:
+    """Largest pole modulus of ``1 / sum(a[j] z**-j)`` (the roots of ``a`` in ``z``)."""
+    roots = np.roots(a)
+    return float(np.max(np.abs(roots))) if roots.size else 0.0
+
+
+def _stable_gain_limit(leak: float, lag: int) -> float:
+    """The gain at which ``H`` becomes unstable, by bisection (stable on (0, limit))."""
+
+    def stable(gain: float) -> bool:
+        return _spectral_radius(leaky_integrator_coefficients(gain, leak, lag)[1]) < 1.0
+
+    low, high = 0.0, 1.0
+    while stable(high) and high < 1e6:
+        low, high = high, 2 * high
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if stable(middle) else (low, middle)
+    return low
+
+
 class LeakyIntegrator(BasePredictor):
     r"""Classic AO integrator ``K = g / (1 - (1 - leak) z^-1)`` as a predictor.
 
@@ -106,6 +131,11 @@ class LeakyIntegrator(BasePredictor):
     b_, a_ : ndarray, shape (lag + 1,)
         Coefficients of ``H(z)`` in powers of ``z**-1``
         (:func:`leaky_integrator_coefficients`).
+    spectral_radius_ : float
+        Largest modulus of the poles of ``H``; :meth:`predict` refuses an unstable
+        predictor (``>= 1``), whose open-loop replay would grow without bound. The fit
+        and the analysis functions accept it (they show the instability), and so does
+        :meth:`step`, whose closed loop with a real DM gain may be stable.
 
     References
     ----------
@@ -139,13 +169,25 @@ class LeakyIntegrator(BasePredictor):
         leak = check_positive(self.leak, "leak", allow_zero=True)
         if leak > 1.0:
             raise ValueError(f"leak must lie in [0, 1], got {leak}; 0 is a pure integrator")
+        if not isinstance(self.warm_start, bool | np.bool_):
+            raise ValueError(f"warm_start must be True or False, got {self.warm_start!r}")
 
     def _fit(self, data: DataSet) -> None:
         self.b_, self.a_ = leaky_integrator_coefficients(
             float(self.gain), float(self.leak), self._validated_lag()
         )
+        self.spectral_radius_ = _spectral_radius(self.a_)
 
     def _predict(self, data: DataSet) -> np.ndarray:
+        # An unstable H grows without bound (to 1e67 nm and beyond) instead of predicting;
+        # the fit itself is kept, so that the analysis layer can show why.
+        if not self.spectral_radius_ < _STABLE_RADIUS:
+            limit = _stable_gain_limit(float(self.leak), self.lag)
+            raise ValueError(
+                f"{self!r} is unstable (pole modulus {self.spectral_radius_:.4g} >= 1): its "
+                f"predictions would grow without bound; at lag {self.lag} and leak "
+                f"{float(self.leak):g} choose 0 < gain < {limit:.4g}"
+            )
         out = self._nan_output(data)
         lag = self.lag
         if data.n_frames > lag:

@@ -126,6 +126,7 @@ def pseudo_open_loop(
     applied = com[: n_frames - command_lag].astype(dtype)
     values = res[command_lag:].astype(dtype) + (sign * gain) * applied
     if isinstance(residuals, Modes):
+        values.flags.writeable = False  # ours alone: Modes need not copy it
         return residuals.with_array(values)
     return values
 
