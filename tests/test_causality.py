@@ -18,10 +18,36 @@ import pytest
 
 import lqgfourier as lf
 
+# Refits every 64 frames of a 128-frame window, each rebuilt and adopted (detect=0,
+# margin=None), so that handovers happen both before and after the perturbed frame.
+_EVERY_REFIT = lf.pfc.Adaptation(
+    window=128,
+    period=64,
+    warmup=32,
+    score_frames=32,
+    tau_max=16,
+    n_modes=100,
+    detect=0.0,
+    margin=None,
+)
+
 PREDICTOR_FACTORIES: dict[str, Callable[[int], lf.Predictor]] = {
     "integrator": lambda lag: lf.Integrator(lag=lag),
     "leaky": lambda lag: lf.LeakyIntegrator(gain=0.3, leak=0.01, lag=lag),
     "pfc": lambda lag: lf.PFC(lag=lag, nperseg=1024, progress=False),
+    "pfc-adaptive": lambda lag: lf.PFC(lag=lag, nperseg=1024, progress=False, adapt=_EVERY_REFIT),
+    # A short window and dwell, so that the supervisor switches within the test frames.
+    "supervised": lambda lag: lf.Supervised(
+        lf.PFC(lag=lag, nperseg=1024, progress=False), lag=lag, window=20, min_dwell=10
+    ),
+    "supervised-adaptive": lambda lag: lf.Supervised(
+        "pfc",
+        lag=lag,
+        window=20,
+        min_dwell=10,
+        start="predictor",
+        predictor_options={"nperseg": 1024, "progress": False, "adapt": _EVERY_REFIT},
+    ),
     "eof": lambda lag: lf.EOF(lag=lag, n_history=3),
     # radius 0 (each pixel / mode from its own history) is the local form valid on both
     # Screens and Modes; tests/test_eof.py checks the causality of radius 2 on screens.

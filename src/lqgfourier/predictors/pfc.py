@@ -23,9 +23,12 @@ import numpy as np
 from ..core.data import DataSet, Modes, Screens
 from ..core.validation import check_int, check_positive
 from ..kalman.transfer import mode_state_space, mode_transfer_function
+from ..pfc.adaptive import Adaptation, LayerSet, adaptation
 from ..pfc.cutoff import LAYER_CUTOFFS
+from ..pfc.handover import AdaptationLog, AdaptiveRun
 from ..pfc.peaks import Peak, screen_peak_fit
 from ..pfc.pipeline import fit_pfc
+from ..pfc.refits import ModeRefit, ScreenRefit
 from ..pfc.summary import PFCFitSummary
 from ..transforms.edge import EDGE_METHODS
 from ..transforms.grid import GridName
@@ -105,6 +108,12 @@ class PFC(BasePredictor):
         Further keyword arguments of :func:`lqgfourier.pfc.fit_peaks`.
     progress : bool, optional
         tqdm progress bar over the per-mode fits.
+    adapt : None, bool, mapping or lqgfourier.pfc.Adaptation, optional
+        Adapt on line: every few hundred frames re-identify the model from a sliding
+        window of the frames seen and hand over to the new filters when they predict
+        better (:class:`lqgfourier.pfc.Adaptation`; True takes its defaults, a mapping
+        its options by name). Screens refit the wind layers (``wind=True`` needed),
+        Modes rerun the whole fit on the window. Default None: the static filter.
 
     Attributes
     ----------
@@ -138,6 +147,11 @@ class PFC(BasePredictor):
         Steady-state filters of every coefficient cell.
     fit_summary_ : PFCFitSummary
         Counts and timings.
+    adaptation_ : lqgfourier.pfc.AdaptationLog
+        With ``adapt``: the refits and handovers of the last :meth:`predict`
+        (``online_adaptation_`` has those of the :meth:`step` calls since the last
+        reset). :meth:`transfer_function` and :meth:`state_space` give the fitted
+        filters, not the adapted ones.
 
     References
     ----------
@@ -183,6 +197,7 @@ class PFC(BasePredictor):
         precision: str = "single",
         peak_options: Mapping[str, Any] | None = None,
         progress: bool = True,
+        adapt: bool | Mapping[str, Any] | Adaptation | None = None,
     ) -> None:
         self.lag = lag
         self.nperseg = nperseg
@@ -200,6 +215,7 @@ class PFC(BasePredictor):
         self.precision = precision
         self.peak_options = peak_options
         self.progress = progress
+        self.adapt = adapt
 
     # -- fitting ---------------------------------------------------------------------------
     def _check_params(self) -> None:
@@ -226,27 +242,37 @@ class PFC(BasePredictor):
             raise ValueError(f"layer_radius must lie in (0, 1), got {self.layer_radius}")
         if self.precision not in ("single", "double"):
             raise ValueError(f"precision must be 'single' or 'double', got {self.precision!r}")
+        adaptation(self.adapt)
+
+    def _pipeline_options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`lqgfourier.pfc.fit_pfc` but ``data``."""
+        return {
+            "lag": self._validated_lag(),
+            "nperseg": int(self.nperseg),
+            "noise_var": self.noise_var,
+            "edge": self.edge,
+            "pad_factor": self.pad_factor,
+            "wind": bool(self.wind),
+            "fit_dc": bool(self.fit_dc),
+            "dc_sigma2": self.dc_sigma2,
+            "max_peaks": int(self.max_peaks),
+            "prune": bool(self.prune),
+            "prune_hz": float(self.prune_hz),
+            "layer_cutoff": self.layer_cutoff,
+            "layer_radius": float(self.layer_radius),
+            "precision": self.precision,
+            "peak_options": self.peak_options,
+            "progress": bool(self.progress),
+        }
 
     def _fit(self, data: DataSet) -> None:
-        model = fit_pfc(
-            data,
-            lag=self._validated_lag(),
-            nperseg=int(self.nperseg),
-            noise_var=self.noise_var,
-            edge=self.edge,
-            pad_factor=self.pad_factor,
-            wind=bool(self.wind),
-            fit_dc=bool(self.fit_dc),
-            dc_sigma2=self.dc_sigma2,
-            max_peaks=int(self.max_peaks),
-            prune=bool(self.prune),
-            prune_hz=float(self.prune_hz),
-            layer_cutoff=self.layer_cutoff,
-            layer_radius=float(self.layer_radius),
-            precision=self.precision,
-            peak_options=self.peak_options,
-            progress=bool(self.progress),
-        )
+        options = adaptation(self.adapt)
+        if options is not None and isinstance(data, Screens) and not self.wind:
+            raise ValueError(
+                "adapt on Screens refits the wind layers; use wind=True (the default)"
+            )
+        model = fit_pfc(data, **self._pipeline_options())
+        self.adapt_options_ = options
         self.transform_ = model.transform
         self.model_modes_ = model.modes
         self.peak_fit_ = model.peak_fit
@@ -316,7 +342,9 @@ class PFC(BasePredictor):
         if isinstance(data, Screens):
             tr = self.transform_
             assert tr is not None  # fitted on Screens (checked by predict)
-            filt = self.bank_.start(scale=tr.scale.ravel(), dtype=tr.complex_dtype)
+            filt: Any = self._adaptive_run(online=False)
+            if filt is None:
+                filt = self.bank_.start(scale=tr.scale.ravel(), dtype=tr.complex_dtype)
             n_pred = max(0, data.n_frames - lag)
             for outer in range(0, n_pred, _SOURCE_BLOCK):
                 outer_stop = min(outer + _SOURCE_BLOCK, n_pred)
@@ -333,11 +361,95 @@ class PFC(BasePredictor):
                     pred = filt.advance(y.reshape(y.shape[0], -1))
                     first = outer + start + lag
                     out[first : first + y.shape[0]] = tr.inverse(pred.reshape(y.shape))
+            self._keep_log(filt)
             return out
+        run = self._adaptive_run(online=False)
         if data.n_frames > lag:
-            pred = self.bank_.run(np.asarray(data.values[:-lag]))
+            if run is None:
+                pred = self.bank_.run(np.asarray(data.values[:-lag]))
+            else:
+                pred = run.advance(np.asarray(data.values[:-lag]))
             out[lag:] = pred.real if self.is_real_ else pred
+        self._keep_log(run)
         return out
+
+    # -- adaptation ------------------------------------------------------------------------
+    def _adaptive_run(self, *, online: bool) -> AdaptiveRun | None:
+        """A fresh adaptive run of the fitted filters, or None for the static PFC.
+
+        Background refits are for :meth:`step` (``online``); :meth:`predict` makes the
+        decisions of the frame schedule.
+        """
+        options = getattr(self, "adapt_options_", None)
+        if options is None:
+            return None
+        if not online and options.background:
+            options = dataclasses.replace(options, background=False)
+        lag = self._validated_lag()
+        tr = self.transform_
+        if tr is None:
+            refit: ScreenRefit | ModeRefit = ModeRefit(
+                dt=self.dt_, settings=self._pipeline_options(), real=self.is_real_
+            )
+            return AdaptiveRun(self.bank_, refit, options, lag=lag)
+        velocities = np.array([[layer.vx, layer.vy] for layer in self.layers_]).reshape(-1, 2)
+        shares = np.asarray(self.layer_shares_, dtype=float)
+        if not shares.sum() > 0:
+            shares = np.array([layer.power_share for layer in self.layers_], dtype=float)
+        shares = shares / shares.sum() if shares.sum() > 0 else shares
+        radius = [layer.alpha_abs for layer in self.layers_]
+        decay = min(max(float(np.median(radius)) if radius else 0.998, 0.5), 1.0 - 1e-9)
+        refit = ScreenRefit(
+            tr,
+            dt=self.dt_,
+            noise_var=self.noise_var_,
+            layers=LayerSet(velocities, shares),
+            options=options,
+            lag=lag,
+            nperseg=int(self.nperseg),
+            radius=float(self.layer_radius),
+            innovation=1.0 - decay**2,
+        )
+        return AdaptiveRun(
+            self.bank_, refit, options, lag=lag, scale=tr.scale.ravel(), dtype=tr.complex_dtype
+        )
+
+    def replay_info(self) -> dict[str, Any]:
+        """The refits and handovers of the last :meth:`predict`, for replay reports.
+
+        Returns
+        -------
+        dict
+            ``refit_frames``, ``adopted`` and ``handover_frames`` (lists); empty for a
+            static PFC or before any prediction.
+        """
+        log = getattr(self, "adaptation_", None)
+        if log is None or getattr(self, "adapt_options_", None) is None:
+            return {}
+        return {
+            "refit_frames": log.refit_frames.tolist(),
+            "adopted": log.adopted.tolist(),
+            "handover_frames": log.handover_frames.tolist(),
+        }
+
+    def _keep_log(self, run: object) -> None:
+        if isinstance(run, AdaptiveRun):
+            self.adaptation_ = run.log()
+            run.close()
+
+    @property
+    def online_adaptation_(self) -> AdaptationLog:
+        """The refits and handovers of the :meth:`step` calls since the last reset.
+
+        Raises
+        ------
+        AttributeError
+            For a static PFC (``adapt=None``) or before :meth:`fit`.
+        """
+        online = getattr(self, "_online", None)
+        if not isinstance(online, AdaptiveRun):
+            raise AttributeError("online_adaptation_ exists for an adaptive PFC after fit")
+        return online.log()
 
     def _step(self, frame: np.ndarray) -> np.ndarray:
         if self.kind_ == "screens":
@@ -350,7 +462,13 @@ class PFC(BasePredictor):
         return pred.real if self.is_real_ else pred
 
     def _reset(self) -> None:
-        if self.transform_ is not None:
+        previous = getattr(self, "_online", None)
+        if isinstance(previous, AdaptiveRun):
+            previous.close()
+        run = self._adaptive_run(online=True)
+        if run is not None:
+            self._online: Any = run
+        elif self.transform_ is not None:
             self._online = self.bank_.start(
                 scale=self.transform_.scale.ravel(), dtype=self.transform_.complex_dtype
             )

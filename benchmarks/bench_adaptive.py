@@ -1,0 +1,308 @@
+"""Adaptive PFC and the safety supervisor: a wind change on exact frozen flow, and costs.
+
+Targets (issue 13):
+
+- the wind turns by >= 90 degrees at t0 (exact frozen flow, ``simulate_boiling`` with
+  non-boiling layers): the adaptive PFC is back to <= 0.5x the integrator within 2 s of
+  frames after t0 (every 500-frame window ending later is <= 0.5x); the static PFC is
+  shown beside it;
+- the supervised predictors (over the static and over the adaptive PFC, integrator
+  fallback) are <= 1.10x the integrator over every window of 500 frames of every case;
+- an adaptive step costs <= 2x a static one, amortised over the refit period, and a
+  refit keeps up with real time at 2 kHz (reported as frames per second of refits).
+
+Scores are the study's: residual RMS over the inner 7 m, piston removed, lag 2, 8000
+training frames; 12 000 test frames with the turn after 4000 of them (2 s). Seed 1; the
+defaults of ``lf.pfc.Adaptation`` and ``lf.Supervised`` are checked on seeds 11 and 12
+(``docs/_scripts/adaptive_validation.py``). Times are CPU times of the thread that runs
+the work (``time.thread_time``), with wall times beside them: the machine is shared.
+
+``python benchmarks/bench_adaptive.py --json benchmarks/results/adaptive.json`` also
+writes the measurements for ``docs/_scripts/adaptive_tables.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from _harness import BenchResult
+
+import lqgfourier as lf
+
+LAG, SEED, RATE_HZ = 2, 1, 2000.0
+WINDOW = 500  # frames of the sliding windows of the targets
+CASES = (("single-14", 150.0), ("single-14", 90.0), ("maunakea", 150.0))
+
+
+def _screens(stem: str, turn_deg: float, *, n: int, n_train: int, n_test: int, t0: int):
+    layers = lf.atmosphere.profile(stem, seed=SEED)
+    change_s = (n_train + t0) * 5e-4
+    turn = lf.atmosphere.Schedule(wind=[lf.atmosphere.WindChange(change_s, turn_deg=turn_deg)])
+    turned = lf.atmosphere.with_schedule(layers, turn)
+    screens = lf.atmosphere.simulate_boiling(
+        turned, n_frames=n_train + n_test, seed=SEED, n=n, diameter=8.0
+    )
+    return screens.split(n_train)
+
+
+def _window_ratios(rms: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """Mean RMS over mean integrator RMS of every window of WINDOW frames (by start)."""
+    valid = ~(np.isnan(rms) | np.isnan(base))
+    start = int(np.argmax(valid))
+    num = np.concatenate([[0.0], np.cumsum(rms[start:])])
+    den = np.concatenate([[0.0], np.cumsum(base[start:])])
+    ratios = (num[WINDOW:] - num[:-WINDOW]) / (den[WINDOW:] - den[:-WINDOW])
+    return np.concatenate([np.full(start, np.nan), ratios])
+
+
+def _recovery_s(ratios: np.ndarray, t0: int, limit: float) -> float:
+    """Seconds from t0 to the end of the first window after which every window ending
+    later is <= limit (inf if none)."""
+    ends = np.arange(ratios.size) + WINDOW
+    bad = np.flatnonzero((ends > t0) & ~(ratios <= limit))
+    if bad.size == 0:
+        return 0.0
+    last_bad_end = int(ends[bad[-1]])
+    if last_bad_end >= ends[-1]:
+        return float("inf")
+    return (last_bad_end + 1 - t0) / RATE_HZ
+
+
+def _case(stem: str, turn_deg: float, *, quick: bool) -> dict[str, Any]:
+    n, n_train, n_test, t0 = (24, 4000, 6000, 2000) if quick else (48, 8000, 12000, 4000)
+    train, test = _screens(stem, turn_deg, n=n, n_train=n_train, n_test=n_test, t0=t0)
+    clock = time.perf_counter()
+    static = lf.PFC(lag=LAG, progress=False).fit(train)
+    fit_s = time.perf_counter() - clock
+    adaptive = lf.PFC(lag=LAG, progress=False, adapt=True).fit(train)
+    integrator = lf.Integrator(lag=LAG).fit(train)
+    predictors = {
+        "integrator": integrator,
+        "static": static,
+        "adaptive": adaptive,
+        "supervised static": lf.Supervised(static, refit=False, lag=LAG).fit(train),
+        "supervised adaptive": lf.Supervised(adaptive, refit=False, lag=LAG).fit(train),
+    }
+    result = lf.replay(predictors, test, eval_mask=test.inner_mask(7.0))
+    base = result.rms_nm["integrator"]
+    log = adaptive.adaptation_  # of the last predict: the supervised one's, same frames
+    out: dict[str, Any] = {
+        "case": f"{stem}, {turn_deg:g} deg",
+        "frames": [n_train, n_test, t0],
+        "fit_s": fit_s,
+        "handover_frames": log.handover_frames.tolist(),
+        "identify_s": [float(s) for s in log.cpu_seconds[~log.rebuilt]],
+        "rebuild_s": [float(s) for s in log.cpu_seconds[log.rebuilt]],
+    }
+    for name, rms in result.rms_nm.items():
+        if name == "integrator":
+            continue
+        ratios = _window_ratios(rms, base)
+        before = slice(LAG + 1, t0)
+        out[name] = {
+            "before": float(np.nanmean(rms[before]) / np.nanmean(base[before])),
+            "after_2s": float(
+                np.nanmean(rms[t0 + 4000 :]) / np.nanmean(base[t0 + 4000 :])
+                if not quick
+                else np.nanmean(rms[t0 + 2000 :]) / np.nanmean(base[t0 + 2000 :])
+            ),
+            "worst_window": float(np.nanmax(ratios)),
+            "recovery_s": _recovery_s(ratios, t0, 0.5),
+        }
+    supervised = predictors["supervised adaptive"]
+    assert isinstance(supervised, lf.Supervised)
+    out["switches"] = supervised.decisions_.summary()
+    return out
+
+
+def _costs(*, quick: bool) -> dict[str, Any]:
+    """Static and adaptive step times on a steady wind; refit times.
+
+    Both predictors step through the same 4000 frames (refits after frames 1999 and
+    2999 and 3999: the window fills at 1024, the period is 1000). Times are CPU times of
+    the stepping thread (``time.thread_time``), which other processes on the machine do
+    not inflate, and wall times beside them; the adaptive one includes its refits, so it
+    is the cost amortised over the refit period.
+    """
+    n = 24 if quick else 48
+    screens = lf.atmosphere.simulate_boiling("single-14", n_frames=8000, seed=SEED, n=n)
+    train, test = screens.split(4000)
+    static = lf.PFC(lag=LAG, progress=False).fit(train)
+    options = lf.pfc.Adaptation()
+    adaptive = lf.PFC(lag=LAG, progress=False, adapt=options).fit(train)
+    frames = np.asarray(test.phase)
+
+    def run(p: lf.PFC) -> tuple[float, float]:
+        p.reset()
+        wall, cpu = time.perf_counter(), time.thread_time()
+        for frame in frames:
+            p.step(frame)
+        return time.perf_counter() - wall, time.thread_time() - cpu
+
+    times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
+    for _ in range(2):  # interleaved, so that both see the same load
+        times["static"].append(run(static))
+        times["adaptive"].append(run(adaptive))
+    log = adaptive.online_adaptation_
+    best = {name: min(t, key=lambda x: x[1]) for name, t in times.items()}
+    per_frame = {name: 1e6 * np.array(t) / frames.shape[0] for name, t in best.items()}
+    refit_cpu = float(np.sum(log.cpu_seconds))
+    return {
+        "static_step_us": float(per_frame["static"][1]),
+        "static_step_wall_us": float(per_frame["static"][0]),
+        "amortised_us": float(per_frame["adaptive"][1]),
+        "amortised_wall_us": float(per_frame["adaptive"][0]),
+        "adaptive_step_us": float(per_frame["adaptive"][1] - 1e6 * refit_cpu / frames.shape[0]),
+        "identify_cpu_s": statistics.median(log.cpu_seconds.tolist()),
+        "identify_s": statistics.median(log.seconds.tolist()),
+        "n_refits": int(log.refit_frames.size),
+        "n_rebuilt": int(log.rebuilt.sum()),
+        "period": options.period,
+    }
+
+
+def _background(*, quick: bool) -> dict[str, Any]:
+    """step() with background refits at a 2 kHz frame clock, through the 150 deg turn."""
+    n, n_train, n_test, t0 = (24, 4000, 6000, 2000) if quick else (48, 8000, 12000, 4000)
+    train, test = _screens("single-14", 150.0, n=n, n_train=n_train, n_test=n_test, t0=t0)
+    options = lf.pfc.Adaptation(background=True)
+    p = lf.PFC(lag=LAG, progress=False, adapt=options).fit(train)
+    out = np.empty(test.phase.shape)
+    slot = 1.0 / RATE_HZ
+    start = time.perf_counter()
+    late = 0
+    for i, frame in enumerate(test.phase):
+        wait = start + i * slot - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        else:
+            late += 1
+        out[i] = p.step(frame)
+    wall = time.perf_counter() - start
+    log = p.online_adaptation_
+    pupil = test.inner_mask(7.0)
+    rms = np.full(test.n_frames, np.nan)
+    rms[LAG:] = lf.residual_rms(test.phase[LAG:] - out[:-LAG], pupil)
+    base = lf.replay(lf.Integrator(lag=LAG).fit(train), test, eval_mask=pupil).rms_nm
+    ratios = _window_ratios(rms, base["integrator"])
+    return {
+        "frames_per_s": test.n_frames / wall,
+        "late_frames": late,
+        "handover_frames": log.handover_frames.tolist(),
+        "refit_frames": log.refit_frames.tolist(),
+        "skipped_frames": log.skipped_frames.tolist(),
+        "refit_s": log.seconds.tolist(),
+        "refit_cpu_s": log.cpu_seconds.tolist(),
+        "recovery_s": _recovery_s(ratios, t0, 0.5),
+        "t0": t0,
+    }
+
+
+def measure(quick: bool) -> dict[str, Any]:
+    """Every measurement of this module, as plain values."""
+    return {
+        "cases": [_case(stem, turn, quick=quick) for stem, turn in CASES],
+        "costs": _costs(quick=quick),
+        "background": _background(quick=quick),
+        "quick": quick,
+    }
+
+
+def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchResult]:
+    m = measure(quick) if measured is None else measured
+    results = []
+    for case in m["cases"]:
+        name = case["case"]
+        static, adaptive = case["static"], case["adaptive"]
+        results.append(
+            BenchResult(
+                f"adaptive PFC back to <= 0.5x the integrator after the turn, {name}",
+                adaptive["recovery_s"],
+                "s",
+                "<= 2 s",
+                adaptive["recovery_s"] <= 2.0,
+                f"handover at test frame {case['handover_frames'][:2]} (turn at "
+                f"{case['frames'][2]}); ratio before {adaptive['before']:.3f}, from 2 s after "
+                f"{adaptive['after_2s']:.3f}; static PFC {static['before']:.3f} before, "
+                f"{static['after_2s']:.3f} after (worst 500-frame window "
+                f"{static['worst_window']:.2f}); refits {np.median(case['identify_s']):.2f} s "
+                f"CPU (identification), {', '.join(f'{s:.1f}' for s in case['rebuild_s'])} "
+                "s CPU (with rebuilt filters)",
+            )
+        )
+        for which in ("supervised static", "supervised adaptive"):
+            worst = case[which]["worst_window"]
+            results.append(
+                BenchResult(
+                    f"{which}: worst 500-frame window over the integrator, {name}",
+                    worst,
+                    "x",
+                    "<= 1.10",
+                    worst <= 1.10,
+                    f"every window of 500 frames of the {case['frames'][1]} test "
+                    f"frames; whole run {case[which]['after_2s']:.3f}x after 2 s, "
+                    f"{case[which]['before']:.3f}x before the turn",
+                )
+            )
+    c = m["costs"]
+    ratio = c["amortised_us"] / c["static_step_us"]
+    results.append(
+        BenchResult(
+            "adaptive step over the static step, amortised over the refit period",
+            ratio,
+            "x",
+            "<= 2",
+            ratio <= 2.0,
+            f"CPU time per frame over 4000 steps on a steady wind: static "
+            f"{c['static_step_us']:.0f} us, adaptive {c['amortised_us']:.0f} us "
+            f"({c['adaptive_step_us']:.0f} us of steps, plus a {c['identify_cpu_s']:.2f} s "
+            f"refit every {c['period']} frames; {c['n_refits']} refits, {c['n_rebuilt']} "
+            f"rebuilt); wall {c['static_step_wall_us']:.0f} and "
+            f"{c['amortised_wall_us']:.0f} us on the loaded machine",
+        )
+    )
+    fps = c["period"] / c["identify_cpu_s"]
+    results.append(
+        BenchResult(
+            "refits keep up with the frames: period / refit CPU time",
+            fps,
+            "frames/s",
+            ">= 2000",
+            fps >= RATE_HZ,
+            f"identification refits (no change: filters kept), {c['identify_cpu_s']:.3f} s "
+            f"CPU ({c['identify_s']:.3f} s wall on the loaded machine); a refit that "
+            "rebuilds the filters after a change takes the times in the wind-change rows",
+        )
+    )
+    b = m["background"]
+    results.append(
+        BenchResult(
+            "background refits at a 2 kHz frame clock: back to <= 0.5x after the turn",
+            b["recovery_s"],
+            "s",
+            "<= 2 s",
+            b["recovery_s"] <= 2.0,
+            f"single-14, 150 deg; step() paced at 2 kHz ({b['frames_per_s']:.0f} frames/s "
+            f"reached, {b['late_frames']} frames late); refits after frames "
+            f"{b['refit_frames']} took {', '.join(f'{s:.1f}' for s in b['refit_s'])} s "
+            f"({', '.join(f'{s:.1f}' for s in b['refit_cpu_s'])} s CPU), "
+            f"handovers at {b['handover_frames']}, skipped refits {b['skipped_frames']}",
+        )
+    )
+    return results
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    measured = measure(quick)
+    if "--json" in sys.argv:
+        path = Path(sys.argv[sys.argv.index("--json") + 1])
+        path.write_text(json.dumps(measured, indent=1) + "\n")
+    for r in collect(quick, measured):
+        print(r)
