@@ -14,10 +14,9 @@ a leaky integrator, PFC and EOF on the first half and replays them at a lag of t
 on the second half, next to the residual Keck's own loop left. On tip/tilt, the peaks PFC fits
 in the spectrum are telescope vibrations, not wind layers.
 
-The data are found through ``$LQGFOURIER_KECK_DIR`` or the default search of
-:func:`lqgfourier.telemetry.keck_directory <lqgfourier.telemetry.keck.keck_directory>`
-(``../shared/data/keck_tt`` next to the repository). Without them this example says so and
-stops.
+The data ship with the package (with their MIT licence and provenance):
+:func:`lqgfourier.telemetry.load_keck <lqgfourier.telemetry.keck.load_keck>` reads them
+with no path (``$LQGFOURIER_KECK_DIR`` points it at another copy).
 """
 
 import matplotlib.pyplot as plt
@@ -25,17 +24,11 @@ import numpy as np
 
 import lqgfourier as lf
 from lqgfourier.experiments import run_telemetry_battle, telemetry_predictors
-from lqgfourier.telemetry import keck_directory, load_keck
+from lqgfourier.telemetry import load_keck
 
-try:
-    folder = keck_directory()
-    data = load_keck(folder)  # pseudo-open loop, Modes (tip, tilt) in arcsec
-    on_sky = load_keck(folder, signal="residual")[1:]  # frame-aligned with the open loop
-except FileNotFoundError as error:
-    data = None
-    print(f"The Keck tip/tilt telemetry was not found, so this example is skipped:\n{error}")
-else:
-    print(f"{data.n_frames} frames of {data.names} at {1 / data.dt:.0f} Hz, in {data.unit}")
+data = load_keck()  # pseudo-open loop, Modes (tip, tilt) in arcsec
+on_sky = load_keck(signal="residual")[1:]  # frame-aligned with the open loop
+print(f"{data.n_frames} frames of {data.names} at {1 / data.dt:.0f} Hz, in {data.unit}")
 
 # %%
 # The comparison
@@ -51,11 +44,10 @@ def predictors():
     return chosen
 
 
-if data is not None:
-    outcome = run_telemetry_battle(
-        data, on_sky=on_sky, name="Keck n0088", predictors=predictors, progress=False, log=print
-    )
-    print(outcome.result.table())
+outcome = run_telemetry_battle(
+    data, on_sky=on_sky, name="Keck n0088", predictors=predictors, progress=False, log=print
+)
+print(outcome.result.table())
 
 # %%
 # Spectra
@@ -76,31 +68,30 @@ COLORS = {
     "eof": "C3",
 }
 
-if data is not None:
-    test = outcome.test
-    curves = {
-        "open loop": test.values[:, 0],
-        "on-sky": on_sky[-test.n_frames :].values[:, 0],
-    }
-    for name in ("integrator", "pfc", "eof"):
-        prediction = outcome.predictors[name].predict(test)
-        valid = np.all(np.isfinite(prediction), axis=1)
-        curves[name] = (test.values - prediction)[valid, 0]
-    fig, ax = plt.subplots(figsize=(8, 4.4), constrained_layout=True)
-    for name, series in curves.items():
-        psd = lf.pfc.mode_psd(series[:, None], dt=test.dt, nperseg=2048)
-        keep = psd.freqs_hz > 0
-        label = {"open loop": "pseudo-open loop", "on-sky": "on-sky (Keck's loop)"}.get(
-            name, f"{name} residual"
-        )
-        ax.loglog(psd.freqs_hz[keep], psd.psd[0, keep], lw=0.9, color=COLORS[name], label=label)
-    for peak in outcome.predictors["pfc"].peaks_:
-        if peak.k == 0 and peak.kind == "fit" and peak.freq_hz > 0:
-            ax.axvline(peak.freq_hz, color="0.4", ls=":", lw=0.8)
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("tip PSD (arcsec^2 / Hz)")
-    ax.set_title("Keck n0088 tip, test half (dotted: PFC's fitted peaks)")
-    ax.legend(fontsize=8)
+test = outcome.test
+curves = {
+    "open loop": test.values[:, 0],
+    "on-sky": on_sky[-test.n_frames :].values[:, 0],
+}
+for name in ("integrator", "pfc", "eof"):
+    prediction = outcome.predictors[name].predict(test)
+    valid = np.all(np.isfinite(prediction), axis=1)
+    curves[name] = (test.values - prediction)[valid, 0]
+fig, ax = plt.subplots(figsize=(8, 4.4), constrained_layout=True)
+for name, series in curves.items():
+    psd = lf.pfc.mode_psd(series[:, None], dt=test.dt, nperseg=2048)
+    keep = psd.freqs_hz > 0
+    label = {"open loop": "pseudo-open loop", "on-sky": "on-sky (Keck's loop)"}.get(
+        name, f"{name} residual"
+    )
+    ax.loglog(psd.freqs_hz[keep], psd.psd[0, keep], lw=0.9, color=COLORS[name], label=label)
+for peak in outcome.predictors["pfc"].peaks_:
+    if peak.k == 0 and peak.kind == "fit" and peak.freq_hz > 0:
+        ax.axvline(peak.freq_hz, color="0.4", ls=":", lw=0.8)
+ax.set_xlabel("frequency (Hz)")
+ax.set_ylabel("tip PSD (arcsec^2 / Hz)")
+ax.set_title("Keck n0088 tip, test half (dotted: PFC's fitted peaks)")
+ax.legend(fontsize=8)
 
 # %%
 # Residual versus time
@@ -108,22 +99,21 @@ if data is not None:
 # The per-frame residual (tip and tilt together) of the test half, smoothed over 100
 # frames.
 
-if data is not None:
-    fig, ax = plt.subplots(figsize=(8, 3.4), constrained_layout=True)
-    kernel = np.ones(100) / 100
-    for name in ("on-sky", "integrator", "pfc", "eof"):
-        rms = outcome.result.rms_nm[name]
-        rms = np.where(np.isfinite(rms), rms, np.nanmean(rms))
-        time_s = np.arange(rms.size) * test.dt
-        smooth = np.convolve(rms, kernel, mode="valid")
-        ax.plot(
-            time_s[: smooth.size],
-            smooth,
-            lw=0.9,
-            color=COLORS[name],
-            label=f"{name}: {outcome.result[name].mean_nm:.4f}",
-        )
-    ax.set_xlabel("time in the test half (s)")
-    ax.set_ylabel(f"residual ({data.unit})")
-    ax.legend(fontsize=8, title="mean over the test half")
+fig, ax = plt.subplots(figsize=(8, 3.4), constrained_layout=True)
+kernel = np.ones(100) / 100
+for name in ("on-sky", "integrator", "pfc", "eof"):
+    rms = outcome.result.rms_nm[name]
+    rms = np.where(np.isfinite(rms), rms, np.nanmean(rms))
+    time_s = np.arange(rms.size) * test.dt
+    smooth = np.convolve(rms, kernel, mode="valid")
+    ax.plot(
+        time_s[: smooth.size],
+        smooth,
+        lw=0.9,
+        color=COLORS[name],
+        label=f"{name}: {outcome.result[name].mean_nm:.4f}",
+    )
+ax.set_xlabel("time in the test half (s)")
+ax.set_ylabel(f"residual ({data.unit})")
+ax.legend(fontsize=8, title="mean over the test half")
 plt.show()

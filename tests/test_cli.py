@@ -184,7 +184,7 @@ def test_replay_modal_file_with_dt(capsys: pytest.CaptureFixture[str], tmp_path:
     assert code == 0, err
     assert "WFE mean (arcsec)" in out
     expected = lf.replay(
-        {"integrator": lf.Integrator(lag=2).fit(lf.Modes(values[:100], dt=1e-3))},
+        {"integrator": lf.Integrator(lag=2).fit(lf.Modes(values[:100], dt=1e-3, unit="arcsec"))},
         lf.Modes(values[100:], dt=1e-3, unit="arcsec"),
     )
     assert expected.table() in out
@@ -226,6 +226,7 @@ def test_registry_lists_the_package_predictors() -> None:
         "leaky": lf.LeakyIntegrator,
         "pfc": lf.PFC,
         "eof": lf.EOF,
+        "supervised": lf.Supervised,
     } == registry.REGISTRY
 
 
@@ -274,7 +275,7 @@ def test_system_errors_are_one_line(
 ) -> None:
     target = tmp_path / "no" / "such" / "folder" / "r.csv"
     code, _, err = run(capsys, "replay", str(screens_file), "--csv", str(target))
-    assert_one_line_error(code, err, "No such file or directory", str(target))
+    assert_one_line_error(code, err, "does not exist", str(target))
 
 
 def test_replay_mixed_kinds(

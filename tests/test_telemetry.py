@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import re
 import struct
 from pathlib import Path
 
@@ -16,15 +18,14 @@ from lqgfourier.telemetry import (
     load_keck,
     load_modes,
     pseudo_open_loop,
+    shipped_keck_directory,
 )
 
 
 @pytest.fixture
 def keck_dir() -> Path:
-    try:
-        return keck_directory()
-    except FileNotFoundError as error:  # the data ships in ../shared beside the repository
-        pytest.skip(str(error))
+    # The package ships night n0088; $LQGFOURIER_KECK_DIR may point at another copy.
+    return keck_directory()
 
 
 def _closed_loop(open_loop: np.ndarray, *, loop_gain: float, command_lag: int, scale: float):
@@ -190,12 +191,50 @@ def test_keck_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_keck_not_found_message_names_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(KECK_DIR_ENV, raising=False)
+    missing = Path("/nonexistent/k")
+    monkeypatch.setattr(lf.telemetry.keck, "shipped_keck_directory", lambda: missing)
+    with pytest.raises(
+        FileNotFoundError,
+        match=f"copy .*/nonexistent/k.* is missing: reinstall .*set {KECK_DIR_ENV}",
+    ):
+        keck_directory()
+
+
+def test_shipped_copy_is_the_default_and_matches_its_provenance(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv(KECK_DIR_ENV, raising=False)
+    folder = keck_directory()
+    assert folder == shipped_keck_directory()
+    assert folder.parent == Path(lf.telemetry.__file__).parent  # inside the package
+    # The licence and provenance travel with the data; the README's checksums were taken
+    # from the copy in the project's shared data folder, so a changed byte fails here.
+    assert (folder / "LICENSE").read_text().startswith("MIT License")
+    readme = (folder / "README.md").read_text()
+    assert "aditya-sengupta/tip-tilt-control" in readme
+    listed = dict(re.findall(r"\| (\w+_n0088\.npy) \|.*\| ([0-9a-f]{64}) \|", readme))
+    assert sorted(listed) == ["Centroid_n0088.npy", "Commands_n0088.npy", "OpenLoop_n0088.npy"]
+    for name, digest in listed.items():
+        assert hashlib.sha256((folder / name).read_bytes()).hexdigest() == digest, name
+    assert load_keck().n_frames == 35805
+
+
+def test_cli_telemetry_keck_uses_the_shipped_copy(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from lqgfourier.cli import main
 
     monkeypatch.delenv(KECK_DIR_ENV, raising=False)
-    missing = [Path("/nonexistent/k")]
-    monkeypatch.setattr(lf.telemetry.keck, "_default_keck_candidates", lambda: missing)
-    with pytest.raises(FileNotFoundError, match=f"looked in /nonexistent/k.*set {KECK_DIR_ENV}"):
-        keck_directory()
+    monkeypatch.chdir(tmp_path)  # from any folder, nothing beside the repository needed
+    assert main(["telemetry", "keck", "--out", "report", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "| on-sky |" in out and "| pfc |" in out and "| eof |" in out
+    assert (tmp_path / "report" / "report.md").is_file()
+    # A folder that happens to be called keck is still reachable as a path.
+    (tmp_path / "keck").mkdir()
+    assert main(["telemetry", "./keck", "--out", "other", "-q"]) == 2
+    assert "no Keck file Centroid_n0088.npy" in capsys.readouterr().err
 
 
 # -- load_modes -----------------------------------------------------------------------------
@@ -329,7 +368,7 @@ def test_load_idl_structure_field() -> None:
     [
         (np.zeros((4, 3, 2)), r"shape \(4, 3, 2\); modal telemetry must be \(n_frames, n_modes\)"),
         (np.zeros(()), r"shape \(\); modal telemetry"),
-        (np.array([[1.0, np.inf]]), "NaN or infinite"),
+        (np.array([[1.0], [np.inf]]), "NaN or infinite"),
         (np.array(["a", "b"]), "not a numeric array"),
     ],
 )
@@ -351,5 +390,5 @@ def test_load_modes_other_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="key= does not apply"):
         load_modes(tmp_path / "a.npy", dt=1e-3, key="x")
     (tmp_path / "corrupt.npy").write_bytes(b"\x93NUMPY garbage")
-    with pytest.raises(ValueError, match=r"not a readable \.npy file"):
+    with pytest.raises(ValueError, match=r"corrupt\.npy is corrupt \(not a valid \.npy file\)"):
         load_modes(tmp_path / "corrupt.npy", dt=1e-3)

@@ -8,18 +8,30 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import Subcommand, UsageError, _info, _nonnegative_int, _positive_float, _positive_int
+from .common import (
+    Subcommand,
+    UsageError,
+    _check_outputs,
+    _info,
+    _nonnegative_int,
+    _positive_float,
+    _positive_int,
+)
 from .replay import _split_value
 
 __all__ = ["COMMAND"]
 
 
+SHIPPED_KECK = "keck"
+
+
 def _configure_telemetry(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "data",
-        type=Path,
-        help="the Keck tip/tilt folder (Centroid/Commands/OpenLoop_NIGHT.npy), or a modal "
-        "file (.npy, .npz, FITS, HDF5, IDL .sav) of shape (n_frames, n_modes)",
+        help="'keck' for the Keck tip/tilt night n0088 shipped with the package (or "
+        "$LQGFOURIER_KECK_DIR), a Keck folder (Centroid/Commands/OpenLoop_NIGHT.npy; "
+        "./keck for a folder of that name), or a modal file (.npy, .npz, FITS, HDF5, IDL "
+        ".sav) of shape (n_frames, n_modes)",
     )
     parser.add_argument("--night", default="n0088", help="Keck night tag in the file names")
     parser.add_argument(
@@ -39,6 +51,13 @@ def _configure_telemetry(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--unit", default="arcsec", help="unit of the values")
     parser.add_argument(
+        "--transpose",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the file stores (n_modes, n_frames) (--transpose) or really has fewer frames "
+        "than modes (--no-transpose); needed only when it has fewer rows than columns",
+    )
+    parser.add_argument(
         "--train-fraction",
         type=_split_value,
         default=0.5,
@@ -57,6 +76,16 @@ def _run_telemetry(args: argparse.Namespace) -> int:
     from ..experiments.telemetry_battle import run_telemetry_battle
     from ..reporting.battle_report import write_telemetry_report
 
+    # "keck" names the shipped data; a path spelled "./keck" is a folder of that name.
+    builtin = args.data == SHIPPED_KECK
+    args.data = telemetry.keck_directory() if builtin else Path(args.data)
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out {args.out} is a file; give a folder for the report")
+    report_files = [args.out / name for name in ("report.md", "report.html", "parameters.json")]
+    _check_outputs(
+        {"DATA": None if builtin else args.data, "--commands": args.commands},
+        {"--out": report_files},
+    )
     on_sky = None
     if args.data.is_dir():
         data = telemetry.load_keck(args.data, night=args.night)
@@ -67,10 +96,14 @@ def _run_telemetry(args: argparse.Namespace) -> int:
     else:
         if args.dt is None:
             raise UsageError("--dt is required for telemetry files (the frame time, seconds)")
-        data = telemetry.load_modes(args.data, dt=args.dt, key=args.key, unit=args.unit)
+        data = telemetry.load_modes(
+            args.data, dt=args.dt, key=args.key, unit=args.unit, transpose=args.transpose
+        )
         name = args.data.stem
         if args.commands is not None:
-            commands = telemetry.load_modes(args.commands, dt=args.dt, key=args.key)
+            commands = telemetry.load_modes(
+                args.commands, dt=args.dt, key=args.key, transpose=args.transpose
+            )
             on_sky = data[args.command_lag :]
             data = telemetry.pseudo_open_loop(
                 data, commands, sign=args.sign, gain=args.gain, command_lag=args.command_lag
@@ -100,7 +133,8 @@ COMMAND = Subcommand(
         "OUT/report.md and OUT/report.html."
     ),
     examples=(
-        "  lqgfourier telemetry ../shared/data/keck_tt --out keck-report\n"
+        "  lqgfourier telemetry keck --out keck-report\n"
+        "  lqgfourier telemetry path/to/keck_tt --night n0088\n"
         "  lqgfourier telemetry residual.npy --commands commands.npy --dt 1e-3 "
         "--sign -1 --gain 0.6"
     ),

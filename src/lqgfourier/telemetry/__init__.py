@@ -8,6 +8,7 @@ from .keck import (
     STUDY_KECK_FORMULA,
     keck_directory,
     load_keck,
+    shipped_keck_directory,
 )
 from .reconstruction import pseudo_open_loop
 
@@ -20,4 +21,5 @@ __all__ = [
     "load_keck",
     "load_modes",
     "pseudo_open_loop",
+    "shipped_keck_directory",
 ]

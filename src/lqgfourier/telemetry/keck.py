@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -10,6 +11,7 @@ import numpy as np
 
 from ..core.data import Modes
 from ..core.validation import check_positive
+from ..io.npy import load_npy
 from .reconstruction import pseudo_open_loop
 
 __all__ = [
@@ -19,6 +21,7 @@ __all__ = [
     "STUDY_KECK_FORMULA",
     "keck_directory",
     "load_keck",
+    "shipped_keck_directory",
 ]
 
 
@@ -65,17 +68,37 @@ gain=1``): pass ``**STUDY_KECK_FORMULA`` only to data recorded like the study's.
 _KECK_FILES = {"open_loop": "OpenLoop", "residual": "Centroid", "commands": "Commands"}
 
 
-def _default_keck_candidates() -> list[Path]:
-    repo = Path(__file__).resolve().parents[3]  # src/lqgfourier/telemetry/keck.py -> repository
-    candidates = [
-        repo.parent / "shared" / "data" / "keck_tt",
-        Path.cwd().parent / "shared" / "data" / "keck_tt",
-    ]
-    unique: list[Path] = []
-    for path in candidates:
-        if path not in unique:
-            unique.append(path)
-    return unique
+def shipped_keck_directory() -> Path:
+    """Folder of the Keck tip/tilt files shipped inside the package.
+
+    Returns
+    -------
+    pathlib.Path
+        ``lqgfourier/telemetry/data``, found with :mod:`importlib.resources`; it holds
+        the three ``.npy`` files of night n0088, their ``LICENSE`` (MIT) and a
+        ``README.md`` with their source and checksums.
+
+    Examples
+    --------
+    >>> from lqgfourier.telemetry import shipped_keck_directory
+    >>> (shipped_keck_directory() / "OpenLoop_n0088.npy").is_file()
+    True
+    """
+    data = resources.files("lqgfourier.telemetry") / "data"
+    if isinstance(data, Path):
+        return data
+    # An installation that is not a plain folder (a zip): extract the files once, for the
+    # life of the process, since load_npy reads paths.
+    return _extracted(data)
+
+
+def _extracted(data: Any) -> Path:
+    import atexit
+    import contextlib
+
+    stack = contextlib.ExitStack()
+    atexit.register(stack.close)
+    return Path(stack.enter_context(resources.as_file(data)))
 
 
 def keck_directory(directory: str | os.PathLike[str] | None = None) -> Path:
@@ -84,9 +107,8 @@ def keck_directory(directory: str | os.PathLike[str] | None = None) -> Path:
     Parameters
     ----------
     directory : path, optional
-        Use this folder. Without it: ``$LQGFOURIER_KECK_DIR`` if set, else
-        ``../shared/data/keck_tt`` next to the repository, else
-        ``../shared/data/keck_tt`` relative to the current directory.
+        Use this folder. Without it: ``$LQGFOURIER_KECK_DIR`` if set, else the copy of
+        night n0088 shipped with the package (:func:`shipped_keck_directory`).
 
     Returns
     -------
@@ -114,12 +136,13 @@ def keck_directory(directory: str | os.PathLike[str] | None = None) -> Path:
                 f"{KECK_DIR_ENV}={env} is not a folder; point it at the keck_tt folder"
             )
         return path
-    candidates = _default_keck_candidates()
-    for path in candidates:
-        if path.is_dir():
-            return path
-    looked = ", ".join(str(p) for p in candidates)
-    raise FileNotFoundError(f"Keck telemetry not found (looked in {looked}); {hint}")
+    path = shipped_keck_directory()
+    if not path.is_dir():
+        raise FileNotFoundError(
+            f"the package's copy of the Keck telemetry ({path}) is missing: reinstall "
+            f"lqgfourier, or {hint}"
+        )
+    return path
 
 
 def _read_keck(folder: Path, stem: str, night: str) -> np.ndarray:
@@ -129,10 +152,11 @@ def _read_keck(folder: Path, stem: str, night: str) -> np.ndarray:
         raise FileNotFoundError(
             f"no Keck file {path.name} in {folder} (has {available}); check night= and the folder"
         )
-    try:
-        array = np.load(path, allow_pickle=False)
-    except ValueError as error:
-        raise ValueError(f"{path} is not a readable .npy file: {error}") from None
+    # load_npy names the file and refuses truncated files and pickles (np.load would
+    # raise EOFError on an empty file).
+    array = load_npy(path, mmap=False)
+    if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
+        raise ValueError(f"{path} holds {array.dtype} values, expected real numbers")
     if array.ndim != 2 or array.shape[1] != len(KECK_NAMES):
         raise ValueError(f"{path} has shape {array.shape}, expected (n_frames, 2) for (tip, tilt)")
     # The Centroid and Commands files are big-endian float32: convert to native float64
@@ -188,8 +212,8 @@ def load_keck(
     Examples
     --------
     >>> from lqgfourier.telemetry import load_keck
-    >>> ol = load_keck()                                      # doctest: +SKIP
-    >>> ol.n_frames, ol.names, ol.unit                        # doctest: +SKIP
+    >>> ol = load_keck()  # the copy shipped with the package, or $LQGFOURIER_KECK_DIR
+    >>> ol.n_frames, ol.names, ol.unit
     (35805, ('tip', 'tilt'), 'arcsec')
     """
     if signal not in _KECK_FILES:
