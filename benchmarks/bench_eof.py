@@ -1,5 +1,6 @@
-"""EOF benchmarks: fit speed and memory, replay and step speed, the alternatives, and the
-prediction targets of issue 4 with the training-size study.
+"""EOF benchmarks: fit speed and memory (the alpha selection included), replay and step
+speed of the dense and the low-rank filter, the alternatives, the prediction targets with
+a hindsight scan of alpha on the test set, and the training-size study.
 
 Usage::
 
@@ -10,17 +11,21 @@ Usage::
 Parts:
 
 - ``speed``: the global 6912 x 60 000 problem (48x48 pixels all in the pupil, n_history 3,
-  60 000 frames of a ``.npy`` memmap) fitted in a subprocess that reports its wall time
-  and peak RSS (``resource.getrusage``); the local EOF (``r = 2``) fitted on 48x48 x
-  20 000 frames of ``simulate("single-14")``; replay (frames/s) and ``step`` (us) of the
-  local and global EOF.
+  60 000 frames of a ``.npy`` memmap) fitted with the defaults (``alpha="auto"``: the
+  hold-out selection, the target form and the rank included) in a subprocess that
+  reports its wall time and peak RSS (``resource.getrusage``), and at a fixed alpha for
+  reference; the local EOF (``r = 2``) fitted on 48x48 x 20 000 frames of
+  ``simulate("single-14")``; replay (frames/s) and ``step`` (us) of the local EOF and of
+  the global EOF, dense and low-rank, with the low-rank filter's residual over the dense
+  one's on the test frames.
 - ``alternatives``: on a small problem (100 modes x n_history 3 = 300 features, 5000
   frames) the streamed Cholesky closed form against cvxpy (compile + solve, and a re-solve
   with another alpha reusing the compiled problem) and ``numpy.linalg.lstsq`` on the
   explicit ridge-augmented history matrix, with ratios measured in the same run.
 - ``prediction``: lag 2, inner 7 m: local EOF (20 000 training frames) and global EOF
-  (60 000) against the quasi-integrator on ``single-14``, ``single-7`` and ``maunakea``;
-  Keck tip/tilt (``OpenLoop_n0088.npy``, n_history 30).
+  (60 000) against the quasi-integrator on ``single-14``, ``single-7`` and ``maunakea``,
+  each with a hindsight scan of alpha on the test set (the chosen alpha's residual over
+  the scan's best); Keck tip/tilt (``OpenLoop_n0088.npy``, the telemetry battle's EOF).
 - ``training``: residual versus training frames for global and local EOF on
   ``single-14`` (:func:`lqgfourier.eof_training_curve`), written as a Markdown table and a
   PNG plot in ``benchmarks/results/``.
@@ -50,7 +55,7 @@ from _harness import BenchResult, median_time  # noqa: E402
 import lqgfourier as lf  # noqa: E402
 
 RESULTS = HERE / "results"
-KECK = Path(__file__).resolve().parents[2] / "shared" / "data" / "keck_tt" / "OpenLoop_n0088.npy"
+KECK = lf.telemetry.keck_directory() / "OpenLoop_n0088.npy"  # shipped, or $LQGFOURIER_KECK_DIR
 SEED = 1
 N_TEST = 10_000
 
@@ -90,17 +95,19 @@ def _child(kind: str, arg: str) -> None:
     """Run in a subprocess: one fit, printed as JSON with its time and the peak RSS."""
     import resource
 
-    if kind == "global":
+    if kind in ("global", "global-fixed"):
         screens = lf.Screens(np.load(arg, mmap_mode="r"), dt=5e-4, diameter=8.0)
-        eof = lf.EOF(lag=2, n_history=3, alpha=1.0)  # every pixel in the pupil
+        # Every pixel in the pupil; the defaults choose alpha, the target form and rank.
+        eof = lf.EOF(lag=2, n_history=3) if kind == "global" else lf.EOF(alpha=1.0, rank=None)
     else:
         screens = lf.atmosphere.simulate("single-14", n_frames=int(arg), seed=SEED, progress=False)
-        eof = lf.EOF(lag=2, n_history=3, alpha=1.0, local_radius=2)
+        eof = lf.EOF(lag=2, n_history=3, local_radius=2)
     start = time.perf_counter()
     eof.fit(screens)
     elapsed = time.perf_counter() - start
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"seconds": elapsed, "peak_gb": peak_kb / 1e6}))
+    summary = eof.selection_.summary() if eof.selection_ is not None else ""
+    print(json.dumps({"seconds": elapsed, "peak_gb": peak_kb / 1e6, "selection": summary}))
 
 
 def _timed_fits(kind: str, arg: str, repeat: int) -> tuple[float, float, str]:
@@ -132,7 +139,9 @@ def _timed_fits(kind: str, arg: str, repeat: int) -> tuple[float, float, str]:
         times = ", ".join(f"{r['seconds']:.1f} s (load {r['load']:.1f})" for r in runs)
         notes.append(f"{label}: {times}")
     best = min(medians, key=medians.__getitem__)
-    return medians[best], max(peaks), f"best: {best}; " + "; ".join(notes)
+    chosen = runs[-1].get("selection", "")
+    tail = f"; chose {chosen}" if chosen else ""
+    return medians[best], max(peaks), f"best: {best}; " + "; ".join(notes) + tail
 
 
 def _global_fit(quick: bool) -> list[BenchResult]:
@@ -141,17 +150,19 @@ def _global_fit(quick: bool) -> list[BenchResult]:
         path = Path(folder) / "frozen_flow.npy"
         write_frozen_flow(path, n_frames)
         seconds, peak, notes = _timed_fits("global", str(path), 1 if quick else 3)
+        fixed_s, fixed_peak, fixed_notes = _timed_fits("global-fixed", str(path), 1)
     detail = (
         f"48x48 px x n_history 3 = 6912 features, {n_frames} frames of a float32 .npy "
-        f"memmap, float64 products, medians over subprocess runs; {notes}"
+        f"memmap, float64 products, alpha='auto' (hold-out selection, target form and "
+        f"rank included), medians over subprocess runs; {notes}"
     )
     return [
         BenchResult(
             "global EOF fit, 6912 x 60 000" if not quick else "global EOF fit (quick size)",
             seconds,
             "s",
-            "<= 30 s",
-            seconds <= 30 if not quick else None,
+            "<= 20 s",
+            seconds <= 20 if not quick else None,
             detail,
         ),
         BenchResult(
@@ -162,7 +173,53 @@ def _global_fit(quick: bool) -> list[BenchResult]:
             peak <= 3 if not quick else None,
             "max ru_maxrss of the fitting subprocesses (includes the memmapped frames read)",
         ),
+        BenchResult(
+            "global EOF fit at a fixed alpha (no selection)",
+            fixed_s,
+            "s",
+            detail=f"alpha=1 nm^2, Cholesky, the same frames; peak RSS {fixed_peak:.2f} GB; "
+            f"{fixed_notes}",
+        ),
     ]
+
+
+def _speed_rows(name: str, predictor: lf.EOF, test: lf.Screens, targets: bool) -> list:
+    """Replay (frames/s) and step (us) in float64 and float32."""
+    frames = np.asarray(test.phase[:2_000])
+    results = []
+    for dtype in (np.float64, np.float32):
+        predictor.dtype = dtype  # applied without refitting
+        replay_s = median_time(lambda p=predictor: p.predict(test), repeat=3)
+        rate = test.n_frames / replay_s
+        predictor.reset()
+        times = []
+        for frame in frames:
+            start = time.perf_counter()
+            predictor.step(frame)
+            times.append(time.perf_counter() - start)
+        step_us = float(np.median(times[10:]) * 1e6)
+        label = f"{name}, {np.dtype(dtype).name}"
+        check = targets and dtype is np.float64
+        results += [
+            BenchResult(
+                f"{label} replay",
+                rate,
+                "frames/s",
+                ">= 5000 frames/s" if check else "",
+                rate >= 5000 if check else None,
+                f"predict() on {test.n_frames} frames of 48x48, median of 3; {_load()}",
+            ),
+            BenchResult(
+                f"{label} step",
+                step_us,
+                "us",
+                "<= 500 us" if check else "",
+                step_us <= 500 if check else None,
+                f"median of {len(times) - 10} step() calls",
+            ),
+        ]
+    predictor.dtype = np.float64
+    return results
 
 
 def _local_fit_and_replay(quick: bool) -> list[BenchResult]:
@@ -180,44 +237,40 @@ def _local_fit_and_replay(quick: bool) -> list[BenchResult]:
             "s",
             "<= 20 s",
             fit_s <= 20 if not quick else None,
-            f"1804 pupil px, 5x5 x 3 = 75 features each; {notes}",
+            f"1804 pupil px, 5x5 x 3 = 75 features each, alpha='auto'; {notes}",
         )
     ]
-    eof = lf.EOF(lag=2, n_history=3, local_radius=2).fit(train)
-    # Replay speed does not depend on the training size: fit the global EOF on fewer.
-    glob = lf.EOF(lag=2, n_history=3).fit(train[: min(n_train, 8_000)])
-    frames = np.asarray(test.phase[:2_000])
-    for name, predictor in (("local EOF (r=2)", eof), ("global EOF", glob)):
-        for dtype in (np.float64, np.float32):
-            predictor.dtype = dtype  # applied without refitting
-            replay_s = median_time(lambda p=predictor: p.predict(test), repeat=3)
-            rate = test.n_frames / replay_s
-            predictor.reset()
-            times = []
-            for frame in frames:
-                start = time.perf_counter()
-                predictor.step(frame)
-                times.append(time.perf_counter() - start)
-            step_us = float(np.median(times[10:]) * 1e6)
-            label = f"{name}, {np.dtype(dtype).name}"
-            results += [
-                BenchResult(
-                    f"{label} replay",
-                    rate,
-                    "frames/s",
-                    ">= 5000 frames/s",
-                    rate >= 5000,
-                    f"predict() on {test.n_frames} frames of 48x48, median of 3; {_load()}",
-                ),
-                BenchResult(
-                    f"{label} step",
-                    step_us,
-                    "us",
-                    "<= 500 us",
-                    step_us <= 500,
-                    f"median of {len(times) - 10} step() calls",
-                ),
-            ]
+    local = lf.EOF(lag=2, n_history=3, local_radius=2).fit(train)
+    results += _speed_rows("local EOF (r=2)", local, test, targets=True)
+    # Replay speed does not depend on the training size: fit the global EOF on fewer. The
+    # defaults choose the low-rank filter; the dense one refits at the same alpha and form.
+    n_global = min(n_train, 8_000)
+    low = lf.EOF(lag=2, n_history=3).fit(train[:n_global])
+    sel = low.selection_
+    dense = lf.EOF(
+        lag=2, alpha=sel.alpha, alpha_scale="relative", target=sel.target, rank=None
+    ).fit(train[:n_global])
+    scored = lf.replay(
+        {"integrator": lf.Integrator(lag=2).fit(train), "low": low, "dense": dense},
+        test,
+        eval_mask=test.inner_mask(7.0),
+    )
+    ratio = scored["low"].mean_nm / scored["dense"].mean_nm
+    rank = "dense (no rank within tolerance)" if low.rank_ is None else f"rank {low.rank_}"
+    results.append(
+        BenchResult(
+            "global EOF, low-rank residual / dense residual",
+            ratio,
+            "x",
+            "<= 1.02",
+            ratio <= 1.02 if not quick else None,
+            f"{n_global} training frames of single-14 (seed {SEED}), {test.n_frames} test, "
+            f"lag 2, inner 7 m; chose {sel.summary()}; low rank {scored['low'].ratio:.4f}x, "
+            f"dense {scored['dense'].ratio:.4f}x the integrator",
+        )
+    )
+    results += _speed_rows(f"global EOF, low-rank ({rank})", low, test, targets=True)
+    results += _speed_rows("global EOF, dense", dense, test, targets=False)
     return results
 
 
@@ -293,25 +346,120 @@ def _alternatives(quick: bool) -> list[BenchResult]:
 
 
 # -- prediction targets ------------------------------------------------------------------
-def _case(profile: str, n_train: int, local_radius: int | None, quick: bool) -> dict:
+def _scan(evaluate, chosen: float, quick: bool) -> dict[float, float]:
+    """Test residual of each relative alpha: decades over the default grid, then quarter
+    decades around the best decade, and the chosen alpha itself."""
+    grid = lf.eof.DEFAULT_ALPHAS
+    coarse = [a for a in grid if abs(np.log10(a) - round(np.log10(a))) < 1e-9]
+    if quick:
+        coarse = coarse[::3]
+    values = {a: evaluate(a) for a in coarse}
+    best = min(values, key=lambda a: np.nan_to_num(values[a], nan=np.inf))
+    for step in (-0.75, -0.5, -0.25, 0.25, 0.5, 0.75):
+        values[float(best * 10**step)] = evaluate(float(best * 10**step))
+    values.setdefault(chosen, evaluate(chosen))
+    return values
+
+
+def _scan_summary(values: dict[float, float], chosen: float) -> tuple[float, float, int]:
+    finite = {a: v for a, v in values.items() if np.isfinite(v)}
+    best = min(finite, key=finite.__getitem__)
+    return finite[chosen] / finite[best], best, len(values) - len(finite)
+
+
+def _global_case(profile: str, n_train: int, quick: bool) -> dict:
+    """The global EOF with the defaults, and a hindsight scan of alpha on the test set."""
+    from lqgfourier.eof import history_normal_equations, solve_ridge
+
     n_total = n_train + (1_000 if quick else N_TEST)
     screens = lf.atmosphere.simulate(profile, n_frames=n_total, seed=SEED, progress=False)
     train, test = screens[:n_train], screens[n_train:]
-    eof = lf.EOF(lag=2, n_history=3, alpha=1.0, local_radius=local_radius)
+    eof = lf.EOF(lag=2, n_history=3)
     start = time.perf_counter()
     eof.fit(train)
     fit_s = time.perf_counter() - start
-    result = lf.replay(
-        {"integrator": lf.Integrator(lag=2).fit(train), "eof": eof},
-        test,
-        eval_mask=test.inner_mask(7.0),
-    )
+    mask = test.inner_mask(7.0)
+    integrator = lf.Integrator(lag=2).fit(train)
+    result = lf.replay({"integrator": integrator, "eof": eof}, test, eval_mask=mask)
+    sel = eof.selection_
+    # The scan solves the training normal equations at each alpha (the chosen form, dense)
+    # and scores the predictions exactly as replay does.
+    pupil = screens.pupil
+    ne = history_normal_equations(train.phase, lag=2, n_history=3, mask=pupil)
+    p = int(pupil.sum())
+    x = np.asarray(test.phase, dtype=np.float64)[:, pupil]
+    hist = np.concatenate([x[2 - j : len(x) - 2 - j] for j in range(3)], axis=1)
+    cross = ne.cross - ne.gram[:p] if sel.target == "increment" else ne.cross
+    reference = integrator.predict(test)
+
+    def evaluate(alpha: float) -> float:
+        try:
+            coef, _ = solve_ridge(ne.gram, cross, alpha=alpha, alpha_scale="relative")
+        except ValueError:  # not positive definite at this alpha
+            return float("nan")
+        pred = np.full(test.phase.shape, np.nan)
+        pred[4:] = 0.0
+        pred[4:, pupil] = hist @ coef.T + (x[2:-2] if sel.target == "increment" else 0.0)
+        scored = lf.score(
+            test, {"integrator": reference, "eof": pred}, eval_mask=mask, baseline="integrator"
+        )
+        return scored["eof"].mean_nm
+
+    scan = _scan(evaluate, sel.alpha, quick)
+    excess, best, failed = _scan_summary(scan, sel.alpha)
     return {
         "eof_nm": result["eof"].mean_nm,
         "eof_std": result["eof"].std_nm,
         "integrator_nm": result["integrator"].mean_nm,
         "ratio": result["eof"].ratio,
         "fit_s": fit_s,
+        "selection": sel.summary(),
+        "excess": excess,
+        "best_alpha": best,
+        "chosen_alpha": sel.alpha,
+        "scan_size": len(scan),
+        "scan_failed": failed,
+    }
+
+
+def _local_case(profile: str, n_train: int, quick: bool) -> dict:
+    """The local EOF with the defaults, and a hindsight scan of its shared alpha."""
+    n_total = n_train + (1_000 if quick else N_TEST)
+    screens = lf.atmosphere.simulate(profile, n_frames=n_total, seed=SEED, progress=False)
+    train, test = screens[:n_train], screens[n_train:]
+    mask = test.inner_mask(7.0)
+    integrator = lf.Integrator(lag=2).fit(train)
+    eof = lf.EOF(lag=2, n_history=3, local_radius=2)
+    start = time.perf_counter()
+    eof.fit(train)
+    fit_s = time.perf_counter() - start
+    result = lf.replay({"integrator": integrator, "eof": eof}, test, eval_mask=mask)
+    sel = eof.selection_
+
+    def evaluate(alpha: float) -> float:
+        fixed = lf.EOF(
+            lag=2, alpha=alpha, alpha_scale="relative", target=sel.target, local_radius=2
+        )
+        try:
+            fixed.fit(train)
+        except ValueError:
+            return float("nan")
+        return lf.replay({"eof": fixed}, test, eval_mask=mask, baseline=None)["eof"].mean_nm
+
+    scan = _scan(evaluate, sel.alpha, quick)
+    excess, best, failed = _scan_summary(scan, sel.alpha)
+    return {
+        "eof_nm": result["eof"].mean_nm,
+        "eof_std": result["eof"].std_nm,
+        "integrator_nm": result["integrator"].mean_nm,
+        "ratio": result["eof"].ratio,
+        "fit_s": fit_s,
+        "selection": sel.summary(),
+        "excess": excess,
+        "best_alpha": best,
+        "chosen_alpha": sel.alpha,
+        "scan_size": len(scan),
+        "scan_failed": failed,
     }
 
 
@@ -322,6 +470,19 @@ STUDY = {  # the reference study: (quasi-integrator nm, EOF nm, EOF / integrator
 }
 
 
+def _scan_row(name: str, case: dict, quick: bool) -> BenchResult:
+    return BenchResult(
+        f"{name}: chosen alpha / hindsight best (test RMS)",
+        case["excess"],
+        "x",
+        "<= 1.10",
+        case["excess"] <= 1.10 if not quick else None,
+        f"chosen {case['chosen_alpha']:.3g}, best of {case['scan_size']} scanned "
+        f"{case['best_alpha']:.3g} (relative; decades, then quarter decades around the "
+        f"best; {case['scan_failed']} not positive definite)",
+    )
+
+
 def _prediction(quick: bool) -> list[BenchResult]:
     results = []
     targets = {"single-14": 0.03, "single-7": 0.10, "maunakea": 0.10}
@@ -329,8 +490,8 @@ def _prediction(quick: bool) -> list[BenchResult]:
     n_global = 4_000 if quick else 60_000
     for profile, target in targets.items():
         # The longest run first, so that the shorter request is served from its cache.
-        glob = _case(profile, n_global, None, quick)
-        loc = _case(profile, n_local, 2, quick)
+        glob = _global_case(profile, n_global, quick)
+        loc = _local_case(profile, n_local, quick)
         integ, eof_study = STUDY[profile]
         results.append(
             BenchResult(
@@ -341,9 +502,11 @@ def _prediction(quick: bool) -> list[BenchResult]:
                 loc["ratio"] <= target if not quick else None,
                 f"EOF {loc['eof_nm']:.3g} +/- {loc['eof_std']:.2g} nm vs integrator "
                 f"{loc['integrator_nm']:.3g} nm; {n_local} training frames, "
-                f"{N_TEST} test, lag 2, inner 7 m, seed {SEED}; fit {loc['fit_s']:.1f} s",
+                f"{N_TEST} test, lag 2, inner 7 m, seed {SEED}; fit {loc['fit_s']:.1f} s; "
+                f"{loc['selection']}",
             )
         )
+        results.append(_scan_row(f"{profile}: local EOF", loc, quick))
         results.append(
             BenchResult(
                 f"{profile}: global EOF / integrator",
@@ -353,9 +516,10 @@ def _prediction(quick: bool) -> list[BenchResult]:
                 None,
                 f"EOF {glob['eof_nm']:.3g} +/- {glob['eof_std']:.2g} nm vs integrator "
                 f"{glob['integrator_nm']:.3g} nm (study: {eof_study} vs {integ} nm); "
-                f"{n_global} training frames; fit {glob['fit_s']:.1f} s",
+                f"{n_global} training frames; fit {glob['fit_s']:.1f} s; {glob['selection']}",
             )
         )
+        results.append(_scan_row(f"{profile}: global EOF", glob, quick))
     results.append(_keck())
     return results
 
@@ -364,23 +528,19 @@ def _keck() -> BenchResult:
     values = np.load(KECK)
     data = lf.Modes(values, dt=1e-3, names=("tip", "tilt"), unit="arcsec")
     train, test = data.split(0.5)
-    result = lf.replay(
-        {
-            "integrator": lf.Integrator(lag=2).fit(train),
-            "eof": lf.EOF(lag=2, n_history=30, alpha=1.0).fit(train),
-        },
-        test,
-    )
+    eof = lf.experiments.telemetry_predictors(progress=False)["eof"].fit(train)
+    result = lf.replay({"integrator": lf.Integrator(lag=2).fit(train), "eof": eof}, test)
     gain = 1 - result["eof"].ratio
     return BenchResult(
         "Keck tip/tilt: EOF improvement over the integrator",
         100 * gain,
         "%",
-        ">= 15 %",
-        gain >= 0.15,
+        ">= 22.6 %",
+        gain >= 0.226,
         f"OpenLoop_n0088 pseudo-open loop, first half train / second half test, lag 2, "
-        f"n_history 30, alpha 1 arcsec^2; EOF {result['eof'].mean_nm:.4g} vs integrator "
-        f"{result['integrator'].mean_nm:.4g} arcsec",
+        f"the telemetry battle's EOF ({eof.selection_.summary()}); EOF "
+        f"{result['eof'].mean_nm:.4g} vs integrator {result['integrator'].mean_nm:.4g} "
+        "arcsec; 22.6 % was n_history 30 at a fixed alpha",
     )
 
 
@@ -397,8 +557,8 @@ def _training(quick: bool) -> list[BenchResult]:
         test,
         n_train=sizes,
         predictors={
-            "global": lf.EOF(lag=2, n_history=3, alpha=1.0),
-            "local r=2": lf.EOF(lag=2, n_history=3, alpha=1.0, local_radius=2),
+            "global": lf.EOF(lag=2, n_history=3),
+            "local r=2": lf.EOF(lag=2, n_history=3, local_radius=2),
         },
         eval_mask=test.inner_mask(7.0),
     )
@@ -406,7 +566,8 @@ def _training(quick: bool) -> list[BenchResult]:
     stem = "eof_training_curve" + ("_quick" if quick else "")
     text = (
         "# EOF residual versus training frames\n\n"
-        f"`simulate('single-14', seed={SEED})`, lag 2, n_history 3, alpha 1, inner 7 m, "
+        f"`simulate('single-14', seed={SEED})`, lag 2, n_history 3, alpha='auto' (chosen "
+        "on the last fifth of each training set), inner 7 m, "
         f"{n_test} test frames after the training frames.\n\n{curve.table()}\n"
     )
     (RESULTS / f"{stem}.md").write_text(text)

@@ -67,10 +67,16 @@ def test_battle_numbers_and_table(tiny_battle) -> None:
         study["pfc"][0] / study["integrator"][0], rel=1e-12
     )
     # The local EOF predicts single-layer frozen flow far better than the quasi-integrator
-    # even with 1100 training frames (issue 4 measured 0.01x with 20 000).
+    # even with 1100 training frames (issue 4 measured 0.01x with 20 000); the global EOF,
+    # data-limited, does not lose to it (issue 12: its ridge shrinks to the integrator).
     assert rows["single-14", "eof-local"]["ratio"] < 0.2
+    assert rows["single-14", "eof"]["ratio"] <= 1.05
     table = tiny_battle.table()
     assert "| single-14 | integrator | 1100 |" in table and "12.84 +/- 1.1" in table
+    # The notes below the table: each EOF's choice, and what the study's column measured.
+    assert "EOF choices (on the training frames only):" in table
+    assert "- single-14 eof-local: alpha" in table and "julesfowler/powerseal" in table
+    assert tiny_battle.table(notes=False).count("\n") == 6
     assert outcome.movie["turbulence"].shape == (20, 48, 48)
     assert set(outcome.contrast) == set(outcome.result.rms_nm)
 
@@ -101,6 +107,15 @@ def test_battle_report_files(tiny_battle, tmp_path) -> None:
     assert saved["command"] == "lqgfourier battle" and saved["atmospheres"] == ["single-14"]
     assert "Wind identification: single-14" in md
     assert "bilinear-interpolation estimate" in md
+    # Issue 12: the EOFs' choices, their criterion curves and the facts about the study's
+    # code with their provenance.
+    assert (tmp_path / "eof-alpha-single-14.png").is_file()
+    assert "What the study's column measured" in md and "commit 4055281" in md
+    assert "6333 nm^2" in md and "one frame from the future" in md
+    choice = saved["eof_choices"]["single-14"]["eof"]
+    eof = tiny_battle.outcomes["single-14"].predictors["eof"]
+    assert choice["alpha_relative"] == eof.selection_.alpha and choice["target"] == eof.target_
+    assert f"- single-14 eof: alpha {eof.selection_.alpha:.3g} x the mean eigenvalue" in md
 
 
 def test_battle_bad_input() -> None:

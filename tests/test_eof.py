@@ -187,12 +187,12 @@ def test_cvxpy_solver_matches_cholesky_and_refits_reuse_the_problem():
     eof = lf.EOF(lag=2, n_history=6, alpha=50.0, solver="cvxpy").fit(data)
     closed = lf.EOF(lag=2, n_history=6, alpha=50.0).fit(data)
     assert np.linalg.norm(eof.coef_ - closed.coef_) <= 1e-6 * np.linalg.norm(closed.coef_)
-    problem = eof._cvxpy_cache[1]
+    problem = eof._cvxpy
     eof.alpha = 5000.0
     eof.fit(data)
     closed = lf.EOF(lag=2, n_history=6, alpha=5000.0).fit(data)
     assert np.linalg.norm(eof.coef_ - closed.coef_) <= 1e-6 * np.linalg.norm(closed.coef_)
-    assert eof._cvxpy_cache[1] is problem and problem.n_compiles == 1
+    assert eof._cvxpy is problem and problem.n_compiles == 1
 
 
 def test_local_cvxpy_matches_local_cholesky():
@@ -205,7 +205,7 @@ def test_local_cvxpy_matches_local_cholesky():
 
 def test_cvxpy_l1_gives_a_sparser_filter():
     data = lf.Modes(np.hstack([ar2_noisy(3000, seed=13), ar2_noisy(3000, seed=14)]), dt=1e-3)
-    dense = lf.EOF(lag=2, n_history=6, solver="cvxpy").fit(data)
+    dense = lf.EOF(lag=2, n_history=6, alpha=1.0, solver="cvxpy").fit(data)
     sparse = lf.EOF(
         lag=2, n_history=6, solver="cvxpy", alpha=1e-6, l1=0.05, alpha_scale="relative"
     )
@@ -294,7 +294,11 @@ def test_too_few_frames_raise():
     with pytest.raises(ValueError, match="alpha=0 needs at least as many training samples"):
         lf.EOF(lag=2, n_history=10, alpha=0.0).fit(lf.Modes(oscillators(25), dt=1e-3))
     with pytest.raises(ValueError, match="need at least 5 frames"):
-        lf.EOF(lag=2, n_history=3).fit(lf.Modes(oscillators(4), dt=1e-3))
+        lf.EOF(lag=2, n_history=3, alpha=1.0).fit(lf.Modes(oscillators(4), dt=1e-3))
+    # The hold-out needs a sample on each side of its split.
+    with pytest.raises(ValueError, match=r"needs at least 2 \(lag \+ n_history\) = 10"):
+        lf.EOF(lag=2, n_history=3).fit(lf.Modes(oscillators(9), dt=1e-3))
+    lf.EOF(lag=2, n_history=3).fit(lf.Modes(oscillators(10), dt=1e-3))
     # With alpha > 0 fewer samples than features is a valid ridge regression.
     lf.EOF(lag=2, n_history=10, alpha=1.0).fit(lf.Modes(oscillators(25), dt=1e-3))
 
@@ -331,7 +335,7 @@ def test_cvxpy_refuses_the_full_size_problem():
     n = 48
     data = lf.Screens(np.zeros((10, n, n)), dt=5e-4, diameter=8.0)
     with pytest.raises(ValueError, match="unknowns"):
-        lf.EOF(solver="cvxpy").fit(data)
+        lf.EOF(alpha=1.0, solver="cvxpy").fit(data)
 
 
 # -- causality of the local form (the shared test covers global and radius 0) ------------

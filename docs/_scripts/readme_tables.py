@@ -10,9 +10,8 @@ README.md and is rebuilt from ``benchmarks/results/``:
 - ``benchmarks``: ``latest.md``, written by ``benchmarks/run.py``.
 
 The targets quoted beside the battle's ratios are the benchmark table's. The paper file
-comes from a run that read screens an earlier run had cached, the quick file from a run on
-an empty cache (``LQGFOURIER_CACHE`` set to a new folder), as on a fresh machine; the
-prose says so. Run from the repository::
+and quick files come from runs that read screens an earlier run had cached; the prose
+says so. Run from the repository::
 
     python docs/_scripts/readme_tables.py          # rewrite README.md's sections
     python docs/_scripts/readme_tables.py --check  # exit 1 if README.md differs
@@ -158,18 +157,51 @@ def _simulation_minutes(data: Mapping[str, Any], benchmarks: Mapping[str, Any]) 
 # -- the sections ------------------------------------------------------------------------
 
 
+# Issue 12's targets for the global EOF at the study's sizes (the study's ratio for
+# single-7, 0.05 and 0.14 of the quasi-integrator for single-14 and Maunakea).
+GLOBAL_EOF_TARGETS = {"single-7": 0.27, "single-14": 0.05, "maunakea": 0.14}
+
+
+def _choices(data: Mapping[str, Any], predictor: str = "eof") -> str:
+    """What the EOFs chose on their training frames, from the battle's eof_choices."""
+    parts = []
+    for atmosphere, choices in data.get("eof_choices", {}).items():
+        c = choices.get(predictor)
+        if not c:
+            continue
+        rank = "dense" if c["rank"] is None else f"rank {c['rank']}"
+        alpha = (
+            f"alpha {c['alpha_nm2']:.3g} nm^2"
+            if c["alpha_relative"] is None
+            else f"alpha {c['alpha_relative']:.3g} of the mean eigenvalue"
+        )
+        parts.append(f"{atmosphere} {alpha}, {c['target']} target, {rank}")
+    return "; ".join(parts)
+
+
+def _study_facts(data: Mapping[str, Any]) -> str:
+    facts = data.get("study_code_facts")
+    if not facts:
+        return ""
+    return (
+        "The study's column, measured about its code: "
+        + " ".join(facts[:2])
+        + f" (These facts were {data['study_code_provenance']}.)"
+    )
+
+
 def _battle_paper(files: Mapping[str, Any]) -> str:
     data, bench = files["battle-paper"], files["benchmarks"]
     rows, sizes = _rows(data), data["sizes"]
     atmospheres = data["atmospheres"]
-    alpha = _parameter(data, atmospheres[0], "eof", "alpha")
     radius = _parameter(data, atmospheres[0], "eof-local", "local_radius")
     table = [
-        f"| atmosphere | PFC | global EOF (`alpha={float(alpha):g}`) | local EOF (radius "
-        f"{radius}, {_frames(sizes['n_train_eof_local'])} frames) | targets |",
+        f"| atmosphere | PFC | global EOF | local EOF (radius {radius}, "
+        f"{_frames(sizes['n_train_eof_local'])} frames) | targets |",
         "|---|---|---|---|---|",
     ]
     behind: dict[str, list[str]] = {}
+    missed: list[str] = []
     for atmosphere in atmospheres:
         cells = []
         for predictor in ("pfc", "eof"):
@@ -187,6 +219,11 @@ def _battle_paper(files: Mapping[str, Any]) -> str:
             for label, name in benchmarks.items()
             if _target(bench["rows"], name)
         ]
+        goal = GLOBAL_EOF_TARGETS.get(atmosphere)
+        if goal is not None:
+            targets.insert(1, f"global EOF <= {goal}x")
+            if rows[atmosphere, "eof"]["ratio"] > goal:
+                missed.append(atmosphere)
         table.append(f"| {atmosphere} | {' | '.join(cells)} | {', '.join(targets)} |")
     ours = [rows[a, "integrator"]["wfe_mean_nm"] for a in atmospheres]
     study = [rows[a, "integrator"]["study_wfe_mean_nm"] for a in atmospheres]
@@ -194,6 +231,14 @@ def _battle_paper(files: Mapping[str, Any]) -> str:
     shortfall = "".join(
         f" The {names[p]} falls short of the study's ratio on {_joined(a)}."
         for p, a in behind.items()
+    )
+    if missed:
+        shortfall += f" It misses its target on {_joined(missed)}."
+    choices = _choices(data)
+    chosen = (
+        f" The global EOF chose, on its training frames only (the last fifth held out): {choices}."
+        if choices
+        else ""
     )
     return "\n".join(
         [
@@ -217,7 +262,9 @@ def _battle_paper(files: Mapping[str, Any]) -> str:
             f"against the study's {_joined([f'{v:g}' for v in study])} nm; the report "
             "explains both gaps (the single layers follow from the bilinear interpolation "
             "of hcipy's screens, Maunakea matches once scaled to the r0 = 8 cm that the "
-            "study's Cn2 table sums to)." + shortfall,
+            "study's Cn2 table sums to)." + shortfall + chosen,
+            "",
+            _study_facts(data),
         ]
     )
 
@@ -243,31 +290,45 @@ def _battle_quick(files: Mapping[str, Any]) -> str:
         if data.get("max_rss_gb")
         else ""
     )
-    overfit = (
-        f"; its global EOF overfits {_frames(sizes['n_train_eof'])} frames "
-        f"({min(eof):.0f}x to {max(eof):.0f}x) and its table says so"
-        if min(eof) > 1
-        else f"; its global EOF gives {listed('eof')}"
+    verdict = (
+        "no worse than the quasi-integrator on any atmosphere"
+        if max(eof) <= 1
+        else "above the quasi-integrator on "
+        + _joined([a for a, r in zip(atmospheres, eof, strict=True) if r > 1])
     )
+    choices = _choices(data)
+    chosen = f" ({choices})" if choices else ""
     return (
         f"The quick preset of the main command ({frames}, {_frames(sizes['n_test'])} test "
         "frames; [`benchmarks/results/battle-quick.json`](benchmarks/results/battle-quick.json)) "
-        f"took {data['wall_time_s'] / 60:.1f} min on {_machine(data)} from an empty cache "
-        f"(simulating its screens included){memory} and gives PFC {listed('pfc')}, local EOF "
-        f"{listed('eof-local')}{overfit}."
+        f"took {data['wall_time_s'] / 60:.1f} min on {_machine(data)}, reading screens an "
+        f"earlier run had cached,{memory}, and gives PFC {listed('pfc')}, local EOF "
+        f"{listed('eof-local')} and global EOF {listed('eof')}, {verdict}: with 10 000 "
+        f"frames for 5 412 features the global EOF is data-limited, and its "
+        f"regularisation, chosen on the training frames{chosen}, shrinks it towards the "
+        "quasi-integrator instead of letting it overfit."
     )
 
 
 def _telemetry_keck(files: Mapping[str, Any]) -> str:
     data, bench = files["telemetry-keck"], files["benchmarks"]
     ratio = {r["name"]: r["ratio"] for r in data["rows"]}
-    history = re.search(r"\bn_history=(\d+)", data["predictors"]["eof"])
+    selection = data.get("eof_selection") or ""
+    history = re.search(r"\bn_history (\d+)", selection) or re.search(
+        r"\bn_history=(\d+)", data["predictors"]["eof"]
+    )
     target = _target(bench["rows"], "eof: Keck tip/tilt: EOF improvement over the integrator")
     eof = f"EOF (`n_history={history.group(1)}`)" if history else "EOF"
     below = f"EOF {100 * (1 - ratio['eof']):.1f} % below it" + (
         f"; target {target}" if target else ""
     )
     on_sky = f"; Keck's own loop left {ratio['on-sky']:.3f}x on sky" if "on-sky" in ratio else ""
+    chosen = (
+        " The EOF chose its history length, alpha and target form on the training frames "
+        f"({selection})."
+        if selection
+        else ""
+    )
     return (
         f"On the Keck tip/tilt telemetry (`{data['command']}`, the first "
         f"{_frames(data['n_train'])} frames training, the last {_frames(data['n_test'])} test, "
@@ -275,7 +336,7 @@ def _telemetry_keck(files: Mapping[str, Any]) -> str:
         f"(benchmarks/results/telemetry-keck.json)) PFC leaves {ratio['pfc']:.3f}x and {eof} "
         f"{ratio['eof']:.3f}x the quasi-integrator's residual RMS ({below}), the leaky "
         f"integrator {ratio['leaky']:.3f}x{on_sky}. The fits took "
-        f"{sum(data['fit_seconds'].values()):.2f} s in all."
+        f"{sum(data['fit_seconds'].values()):.2f} s in all.{chosen}"
     )
 
 

@@ -57,6 +57,7 @@ from .evaluation.noise import add_wfs_noise
 from .evaluation.open_loop import ReplayResult, ReplaySummary, replay, score
 from .experiments.learning_curve import TrainingCurve, eof_training_curve
 from .pfc.summary import PFCFitSummary
+from .plotting.selection import plot_eof_ranks, plot_eof_selection
 from .plotting.training import plot_training_curve
 from .predictors import (
     EOF,
@@ -66,6 +67,7 @@ from .predictors import (
     LeakyIntegrator,
     NotFittedError,
     Predictor,
+    Supervised,
 )
 from .reporting.report import Report, ReportPaths
 
@@ -109,6 +111,7 @@ __all__ = [
     "ReportPaths",
     "Screens",
     "StabilityMargins",
+    "Supervised",
     "TrainingCurve",
     "__version__",
     "add_wfs_noise",
@@ -133,6 +136,8 @@ __all__ = [
     "mode_prediction_bound",
     "noise_transfer",
     "pfc",
+    "plot_eof_ranks",
+    "plot_eof_selection",
     "plot_training_curve",
     "plotting",
     "prediction_bound",

@@ -1,29 +1,71 @@
 """The numerical stages of the EOF predictor: lagged products, normal equations, ridge
-solutions.
+solutions, the choice of the regularisation.
 """
 
-from .cvxpy_form import CvxpyRidge
+from .cvxpy_form import CvxpyRidge, fit_cvxpy
+from .eigen import RidgeSpectrum, partial_spectrum, ridge_spectrum, sample_spectrum
+from .fitting import fit_global_ridge, fit_local_ridge
 from .geometry import neighbor_indices, square_tiles
 from .normal_equations import (
+    HoldoutSplit,
     LocalNormalEquations,
     NormalEquations,
     history_normal_equations,
+    history_normal_equations_split,
+    history_samples,
     local_normal_equations,
+    local_normal_equations_split,
 )
 from .products import grouped_lagged_products, lagged_products
+from .records import RANK_TOLERANCE, RidgeFit, RidgeSelection, rank_grid
 from .ridge import regularisation, solve_ridge, solve_ridge_batched
+from .selection import (
+    DEFAULT_ALPHAS,
+    RidgeSystems,
+    gcv_curves,
+    holdout_curves,
+    increment_form,
+    output_basis,
+    reduced_rank_curve,
+    ridge_systems,
+    spectral_coef,
+)
 
 __all__ = [
+    "DEFAULT_ALPHAS",
+    "RANK_TOLERANCE",
     "CvxpyRidge",
+    "HoldoutSplit",
     "LocalNormalEquations",
     "NormalEquations",
+    "RidgeFit",
+    "RidgeSelection",
+    "RidgeSpectrum",
+    "RidgeSystems",
+    "fit_cvxpy",
+    "fit_global_ridge",
+    "fit_local_ridge",
+    "gcv_curves",
     "grouped_lagged_products",
     "history_normal_equations",
+    "history_normal_equations_split",
+    "history_samples",
+    "holdout_curves",
+    "increment_form",
     "lagged_products",
     "local_normal_equations",
+    "local_normal_equations_split",
     "neighbor_indices",
+    "output_basis",
+    "partial_spectrum",
+    "rank_grid",
+    "reduced_rank_curve",
     "regularisation",
+    "ridge_spectrum",
+    "ridge_systems",
+    "sample_spectrum",
     "solve_ridge",
     "solve_ridge_batched",
+    "spectral_coef",
     "square_tiles",
 ]

@@ -7,8 +7,9 @@ from typing import Any
 import numpy as np
 
 from ..core.validation import check_int, check_positive
+from .products import DEFAULT_CHUNK, AlphaScale
 
-__all__ = ["CvxpyRidge", "solve_local_cvxpy"]
+__all__ = ["CvxpyRidge", "fit_cvxpy", "solve_local_cvxpy"]
 
 
 # -- cvxpy ---------------------------------------------------------------------------------
@@ -269,3 +270,117 @@ def solve_local_cvxpy(
         coef[q] = problem.solve(g, cross[q][None, :], alpha=float(alpha[q]), l1=float(l1[q]))[0]
     coef[~valid] = 0.0
     return coef
+
+
+def fit_cvxpy(
+    frames: Any,
+    *,
+    lag: int,
+    n_history: int,
+    alpha: float,
+    alpha_scale: AlphaScale,
+    l1: float,
+    max_gain: float | None,
+    mask: np.ndarray | None = None,
+    neighbors: np.ndarray | None = None,
+    tiles: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    problem: CvxpyRidge | None = None,
+) -> tuple[np.ndarray, float | np.ndarray, int, CvxpyRidge]:
+    """The global (``neighbors`` None) or local EOF filter through cvxpy.
+
+    Parameters
+    ----------
+    frames : array_like
+        Training frames.
+    lag, n_history : int
+        The regression's geometry.
+    alpha, l1 : float
+        Ridge and l1 weights in the unit of ``alpha_scale``.
+    alpha_scale : {"absolute", "relative"}
+        See :func:`lqgfourier.eof.regularisation`.
+    max_gain : float or None
+        Bound on the FIR filter's gain.
+    mask, neighbors, tiles : ndarray, optional
+        Features of image frames; the local EOF's neighbours and tiles.
+    chunk : int, optional
+        Frames per chunk when streaming.
+    progress : bool, optional
+        A progress bar over the frames.
+    problem : CvxpyRidge, optional
+        A compiled problem to reuse when its sizes and options match.
+
+    Returns
+    -------
+    coef : ndarray
+        ``(p, K)`` global, ``(p, K)`` per-pixel rows for a local filter.
+    alpha : float or ndarray
+        Absolute regularisation (per pixel for a local filter).
+    n_samples : int
+        Training samples.
+    problem : CvxpyRidge
+        The problem used (to reuse in the next fit).
+
+    Raises
+    ------
+    ValueError
+        With ``alpha = l1 = 0`` and fewer samples than features, or as
+        :meth:`CvxpyRidge.solve`.
+    """
+    from .normal_equations import history_normal_equations, local_normal_equations
+    from .ridge import regularisation
+
+    def reuse(n_targets: int, n_features: int, data_parameters: bool) -> CvxpyRidge:
+        # Refitting with another alpha (or, for local filters, other data of the same
+        # size) only updates parameters of the compiled problem.
+        key = (n_targets, n_features, n_history, l1 > 0, max_gain, data_parameters)
+        if problem is not None and getattr(problem, "_key", None) == key:
+            return problem
+        built = CvxpyRidge(
+            n_targets,
+            n_features,
+            n_history=n_history,
+            l1=l1 > 0,
+            max_gain=max_gain,
+            data_parameters=data_parameters,
+        )
+        built._key = key  # type: ignore[attr-defined]
+        return built
+
+    if neighbors is None:
+        ne = history_normal_equations(
+            frames, lag=lag, n_history=n_history, mask=mask, chunk=chunk, progress=progress
+        )
+        n_targets, n_features = ne.cross.shape
+        if alpha == 0 and l1 == 0 and ne.n_samples < n_features:
+            raise ValueError(
+                f"alpha=0 needs at least as many training samples as features "
+                f"({n_features}), got {ne.n_samples}; pass more training frames or alpha > 0"
+            )
+        alpha_abs = float(regularisation(ne.gram, alpha, alpha_scale))
+        l1_abs = float(regularisation(ne.gram, l1, alpha_scale))
+        solver = reuse(n_targets, n_features, False)
+        coef = solver.solve(ne.gram, ne.cross, alpha=alpha_abs, l1=l1_abs)
+        return coef, alpha_abs, ne.n_samples, solver
+    local = local_normal_equations(
+        frames,
+        neighbors,
+        lag=lag,
+        n_history=n_history,
+        mask=mask,
+        tiles=tiles,
+        chunk=chunk,
+        progress=progress,
+    )
+    valid = local.valid
+    if alpha == 0 and l1 == 0 and local.n_samples < int(valid.sum(1).max()):
+        raise ValueError(
+            f"alpha=0 needs at least as many training samples as features, got "
+            f"{local.n_samples}; pass more training frames or alpha > 0"
+        )
+    alphas = regularisation(local.gram, alpha, alpha_scale, valid=valid)
+    l1s = regularisation(local.gram, l1, alpha_scale, valid=valid)
+    solver = reuse(1, local.cross.shape[1], True)
+    coef = solve_local_cvxpy(solver, local.gram, local.cross, valid, alphas, l1s)
+    return coef, alphas, local.n_samples, solver

@@ -14,14 +14,17 @@ from .products import (
     _edge_frames,
     _Frames,
     _stream_products,
-    lagged_products,
 )
 
 __all__ = [
+    "HoldoutSplit",
     "LocalNormalEquations",
     "NormalEquations",
     "history_normal_equations",
+    "history_normal_equations_split",
+    "history_samples",
     "local_normal_equations",
+    "local_normal_equations_split",
 ]
 
 
@@ -41,6 +44,9 @@ class NormalEquations:
         Training samples ``N = n_frames - lag - n_history + 1``.
     lag, n_history : int
         The regression's geometry.
+    target_energy : float
+        ``sum_t ||x(t + lag)||^2``, the targets' energy (for the residuals of
+        :mod:`lqgfourier.eof.selection`).
     """
 
     gram: np.ndarray
@@ -48,6 +54,7 @@ class NormalEquations:
     n_samples: int
     lag: int
     n_history: int
+    target_energy: float = float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +75,8 @@ class LocalNormalEquations:
         Training samples.
     lag, n_history : int
         The regression's geometry.
+    target_energy : ndarray, shape (p,)
+        ``sum_t |x_q(t + lag)|^2`` per target pixel.
     """
 
     gram: np.ndarray
@@ -76,6 +85,7 @@ class LocalNormalEquations:
     n_samples: int
     lag: int
     n_history: int
+    target_energy: np.ndarray | None = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -148,23 +158,172 @@ def history_normal_equations(
     True
     """
     reader = _Frames(frames, mask, dtype)
-    lag, n_history, n_samples = _check_geometry(reader.n_frames, lag, n_history)
-    p = reader.n_features
-    n_frames = reader.n_frames
-    t0, t1 = n_history - 1, n_frames - 1 - lag
-    lags = sorted(set(range(n_history)) | set(range(lag, lag + n_history)))
-    products = lagged_products(
-        frames, lags, mask=mask, chunk=chunk, dtype=dtype, progress=progress
-    )
-    index = {d: i for i, d in enumerate(lags)}
+    lag, n_history, _ = _check_geometry(reader.n_frames, lag, n_history)
+    lags = _history_lags(lag, n_history)
+    products = _stream_products(reader, lags, None, chunk, progress)[:, 0]
+    return _assemble_history(products, reader, lags, lag, n_history, 0, reader.n_frames - 1)
 
+
+@dataclass(frozen=True, eq=False)
+class HoldoutSplit:
+    """Normal equations of a time-blocked hold-out, from one pass over the frames.
+
+    Attributes
+    ----------
+    fit : NormalEquations or LocalNormalEquations
+        The samples whose frames all lie before the split.
+    validation : NormalEquations or LocalNormalEquations
+        The samples whose frames all lie at or after it (no frame shared with ``fit``).
+    full : NormalEquations or LocalNormalEquations
+        Every sample, for the refit.
+    split : int
+        First frame of the validation block.
+    """
+
+    fit: Any
+    validation: Any
+    full: Any
+    split: int
+
+
+def _check_split(n_frames: int, lag: int, n_history: int, split: int) -> int:
+    split = check_int(split, "split", minimum=1)
+    need = lag + n_history
+    if split < need or n_frames - split < need:
+        raise ValueError(
+            f"split={split} leaves fewer than lag + n_history = {need} frames on one side "
+            f"of {n_frames}; pass more frames or move the split"
+        )
+    return split
+
+
+def history_normal_equations_split(
+    frames: Any,
+    *,
+    lag: int,
+    n_history: int,
+    split: int,
+    mask: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    dtype: type = np.float64,
+    progress: bool = False,
+) -> HoldoutSplit:
+    """The normal equations before and after frame ``split``, and of all frames.
+
+    Parameters
+    ----------
+    frames, lag, n_history, mask, chunk, dtype, progress
+        As in :func:`history_normal_equations`.
+    split : int
+        First frame of the validation block.
+
+    Returns
+    -------
+    HoldoutSplit
+
+    Raises
+    ------
+    ValueError
+        If either side of the split holds fewer than ``lag + n_history`` frames.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import history_normal_equations, history_normal_equations_split
+    >>> x = np.random.default_rng(0).normal(size=(60, 2))
+    >>> parts = history_normal_equations_split(x, lag=1, n_history=2, split=40)
+    >>> late = history_normal_equations(x[40:], lag=1, n_history=2)
+    >>> bool(np.allclose(parts.validation.gram, late.gram)), parts.fit.n_samples
+    (True, 38)
+    """
+    reader = _Frames(frames, mask, dtype)
+    lag, n_history, _ = _check_geometry(reader.n_frames, lag, n_history)
+    split = _check_split(reader.n_frames, lag, n_history, split)
+    lags = _history_lags(lag, n_history)
+    early, total = _stream_products(reader, lags, None, chunk, progress, split=split)
+    early, total = early[:, 0], total[:, 0]
+    last = reader.n_frames - 1
+    fit = _assemble_history(early, reader, lags, lag, n_history, 0, split - 1)
+    full = _assemble_history(total, reader, lags, lag, n_history, 0, last)
+    total -= early  # the products over s >= split, in place
+    del early
+    validation = _assemble_history(total, reader, lags, lag, n_history, split, last)
+    return HoldoutSplit(fit, validation, full, split)
+
+
+def history_samples(
+    frames: Any,
+    *,
+    lag: int,
+    n_history: int,
+    stop: int | None = None,
+    mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """The history vectors ``h(t)`` as rows, for the samples whose frames lie before
+    ``stop``: ``D^T``, for when there are fewer samples than features.
+
+    Parameters
+    ----------
+    frames, lag, n_history, mask
+        As in :func:`history_normal_equations`.
+    stop : int, optional
+        First frame not used (default: all frames).
+
+    Returns
+    -------
+    ndarray, shape (n_samples, n_history * p)
+        float64 (complex128 for complex frames).
+
+    Raises
+    ------
+    ValueError
+        As :func:`history_normal_equations`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import history_normal_equations, history_samples
+    >>> x = np.random.default_rng(0).normal(size=(30, 2))
+    >>> d_t = history_samples(x, lag=1, n_history=3)
+    >>> bool(np.allclose(d_t.T @ d_t, history_normal_equations(x, lag=1, n_history=3).gram))
+    True
+    """
+    reader = _Frames(frames, mask, np.float64)
+    end = reader.n_frames if stop is None else int(stop)
+    lag, n_history, _ = _check_geometry(end, lag, n_history)
+    block = reader.read(0, end - lag).astype(reader.acc_dtype)
+    t = np.arange(n_history - 1, end - lag)
+    return np.concatenate([block[t - j] for j in range(n_history)], axis=1)
+
+
+def _history_lags(lag: int, n_history: int) -> list[int]:
+    return sorted(set(range(n_history)) | set(range(lag, lag + n_history)))
+
+
+def _assemble_history(
+    products: np.ndarray,
+    reader: _Frames,
+    lags: list[int],
+    lag: int,
+    n_history: int,
+    lo: int,
+    hi: int,
+) -> NormalEquations:
+    """The normal equations of the samples whose frames lie in ``[lo, hi]``.
+
+    ``products[i]`` sums ``x(s) x(s - lags[i])^H`` over ``s`` in ``[max(lo, d), hi]``.
+    """
+    p = reader.n_features
+    t0, t1 = lo + n_history - 1, hi - lag
+    index = {d: i for i, d in enumerate(lags)}
+    window = {"lo": lo, "hi": hi}
     gram = np.empty((n_history * p, n_history * p), dtype=reader.acc_dtype)
     for i in range(n_history):
         for j in range(i, n_history):
             d = j - i
             block = gram[i * p : (i + 1) * p, j * p : (j + 1) * p]
             block[...] = products[index[d]]
-            edges = _edge_frames(reader, d, t0 - i, t1 - i)
+            edges = _edge_frames(reader, d, t0 - i, t1 - i, **window)
             if edges is not None:
                 block -= edges[0].T @ _conj(edges[1])
             if j > i:
@@ -174,11 +333,14 @@ def history_normal_equations(
         d = lag + j
         block = cross[:, j * p : (j + 1) * p]
         block[...] = products[index[d]]
-        edges = _edge_frames(reader, d, t0 + lag, t1 + lag)
+        edges = _edge_frames(reader, d, t0 + lag, t1 + lag, **window)
         if edges is not None:
             block -= edges[0].T @ _conj(edges[1])
-    del products
-    return NormalEquations(gram, cross, n_samples, lag, n_history)
+    energy = float(np.trace(products[index[0]]).real)
+    edges = _edge_frames(reader, 0, t0 + lag, hi, **window)
+    if edges is not None:
+        energy -= float(np.sum(np.abs(edges[0]) ** 2))
+    return NormalEquations(gram, cross, t1 - t0 + 1, lag, n_history, energy)
 
 
 def local_normal_equations(
@@ -237,51 +399,132 @@ def local_normal_equations(
     True
     """
     reader = _Frames(frames, mask, dtype)
-    lag, n_history, n_samples = _check_geometry(reader.n_frames, lag, n_history)
-    p = reader.n_features
-    neighbors = np.asarray(neighbors)
-    if (
-        neighbors.ndim != 2
-        or neighbors.shape[0] != p
-        or not np.issubdtype(neighbors.dtype, np.integer)
-    ):
-        raise ValueError(
-            f"neighbors must be an integer array (p={p}, a), got shape {neighbors.shape}"
-        )
-    if neighbors.size and (neighbors.max() >= p or neighbors.min() < -1):
-        raise ValueError(f"neighbors must hold feature indices in [-1, {p}), got others")
-    labels = np.zeros(p, dtype=np.int64) if tiles is None else np.asarray(tiles)
-    if labels.shape != (p,) or not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
-        raise ValueError(f"tiles must hold one non-negative integer label per feature ({p})")
-    a = neighbors.shape[1]
-    valid = neighbors >= 0
-    idx = np.where(valid, neighbors, 0)
+    lag, n_history, _ = _check_geometry(reader.n_frames, lag, n_history)
+    geometry = _LocalGeometry(reader.n_features, neighbors, tiles)
+    lags = _history_lags(lag, n_history)
+    products = _stream_products(reader, lags, geometry.groups, chunk, progress)
+    last = reader.n_frames - 1
+    return _assemble_local(products, reader, geometry, lags, lag, n_history, 0, last)
+
+
+def local_normal_equations_split(
+    frames: Any,
+    neighbors: np.ndarray,
+    *,
+    lag: int,
+    n_history: int,
+    split: int,
+    mask: np.ndarray | None = None,
+    tiles: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+) -> HoldoutSplit:
+    """The local normal equations before and after frame ``split``, and of all frames.
+
+    Parameters
+    ----------
+    frames, neighbors, lag, n_history, mask, tiles, chunk, progress
+        As in :func:`local_normal_equations`.
+    split : int
+        First frame of the validation block.
+
+    Returns
+    -------
+    HoldoutSplit
+
+    Raises
+    ------
+    ValueError
+        If either side of the split holds fewer than ``lag + n_history`` frames, or as
+        :func:`local_normal_equations`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import local_normal_equations, local_normal_equations_split
+    >>> x = np.random.default_rng(0).normal(size=(60, 3))
+    >>> nb = np.array([[0, 1], [1, 2], [2, 0]])
+    >>> parts = local_normal_equations_split(x, nb, lag=1, n_history=2, split=40)
+    >>> late = local_normal_equations(x[40:], nb, lag=1, n_history=2)
+    >>> bool(np.allclose(parts.validation.gram, late.gram))
+    True
+    """
+    reader = _Frames(frames, mask, np.float64)
+    lag, n_history, _ = _check_geometry(reader.n_frames, lag, n_history)
+    split = _check_split(reader.n_frames, lag, n_history, split)
+    geometry = _LocalGeometry(reader.n_features, neighbors, tiles)
+    lags = _history_lags(lag, n_history)
+    early, total = _stream_products(reader, lags, geometry.groups, chunk, progress, split=split)
+    last = reader.n_frames - 1
+    args = (reader, geometry, lags, lag, n_history)
+    fit = _assemble_local(early, *args, 0, split - 1)
+    full = _assemble_local(total, *args, 0, last)
+    total -= early
+    del early
+    validation = _assemble_local(total, *args, split, last)
+    return HoldoutSplit(fit, validation, full, split)
+
+
+class _LocalGeometry:
+    """Checked neighbours and tiles of a local EOF, and each tile's member features."""
+
+    def __init__(self, p: int, neighbors: np.ndarray, tiles: np.ndarray | None) -> None:
+        neighbors = np.asarray(neighbors)
+        if (
+            neighbors.ndim != 2
+            or neighbors.shape[0] != p
+            or not np.issubdtype(neighbors.dtype, np.integer)
+        ):
+            raise ValueError(
+                f"neighbors must be an integer array (p={p}, a), got shape {neighbors.shape}"
+            )
+        if neighbors.size and (neighbors.max() >= p or neighbors.min() < -1):
+            raise ValueError(f"neighbors must hold feature indices in [-1, {p}), got others")
+        labels = np.zeros(p, dtype=np.int64) if tiles is None else np.asarray(tiles)
+        if labels.shape != (p,) or not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
+            raise ValueError(f"tiles must hold one non-negative integer label per feature ({p})")
+        self.neighbors = neighbors
+        self.valid = neighbors >= 0
+        self.idx = np.where(self.valid, neighbors, 0)
+        # Each group's members: its targets and every neighbour they reach; ``loc`` and
+        # ``self_loc`` are positions inside the group's member list.
+        self.groups: list[np.ndarray] = []
+        self.loc = np.zeros_like(self.idx)
+        self.self_loc = np.zeros(p, dtype=np.int64)
+        label_ids, self.labels = np.unique(labels, return_inverse=True)
+        for g in range(len(label_ids)):
+            targets = np.flatnonzero(self.labels == g)
+            members = np.union1d(targets, self.idx[targets][self.valid[targets]])
+            self.groups.append(members)
+            self.loc[targets] = np.searchsorted(members, self.idx[targets])
+            self.self_loc[targets] = np.searchsorted(members, targets)
+
+
+def _assemble_local(
+    products: np.ndarray,
+    reader: _Frames,
+    geo: _LocalGeometry,
+    lags: list[int],
+    lag: int,
+    n_history: int,
+    lo: int,
+    hi: int,
+) -> LocalNormalEquations:
+    """The per-pixel normal equations of the samples whose frames lie in ``[lo, hi]``."""
+    p, a = geo.neighbors.shape
+    valid, idx, loc = geo.valid, geo.idx, geo.loc
     pair_valid = valid[:, :, None] & valid[:, None, :]
-
-    # Each group's members: its targets and every neighbour they reach; ``loc`` and
-    # ``self_loc`` are positions inside the group's member list.
-    groups, loc, self_loc = [], np.zeros_like(idx), np.zeros(p, dtype=np.int64)
-    label_ids, labels = np.unique(labels, return_inverse=True)
-    for g in range(len(label_ids)):
-        targets = np.flatnonzero(labels == g)
-        members = np.union1d(targets, idx[targets][valid[targets]])
-        groups.append(members)
-        loc[targets] = np.searchsorted(members, idx[targets])
-        self_loc[targets] = np.searchsorted(members, targets)
-    n_frames = reader.n_frames
-    t0, t1 = n_history - 1, n_frames - 1 - lag
-    lags = sorted(set(range(n_history)) | set(range(lag, lag + n_history)))
-    products = _stream_products(reader, lags, groups, chunk, progress)
+    t0, t1 = lo + n_history - 1, hi - lag
     index = {d: i for i, d in enumerate(lags)}
-    g_of = labels[:, None, None]
-
+    window = {"lo": lo, "hi": hi}
+    g_of = geo.labels[:, None, None]
     k = n_history * a
     gram = np.zeros((p, k, k), dtype=reader.acc_dtype)
     for i in range(n_history):
         for j in range(i, n_history):
             d = j - i
             block = products[index[d]][g_of, loc[:, :, None], loc[:, None, :]]
-            edges = _edge_frames(reader, d, t0 - i, t1 - i)
+            edges = _edge_frames(reader, d, t0 - i, t1 - i, **window)
             if edges is not None:
                 xs, xl = edges[0][:, idx], edges[1][:, idx]  # (n_edge, p, a)
                 block -= np.einsum("epa,epb->pab", xs, _conj(xl))
@@ -292,11 +535,14 @@ def local_normal_equations(
     cross = np.zeros((p, k), dtype=reader.acc_dtype)
     for j in range(n_history):
         d = lag + j
-        row = products[index[d]][labels[:, None], self_loc[:, None], loc]
-        edges = _edge_frames(reader, d, t0 + lag, t1 + lag)
+        row = products[index[d]][geo.labels[:, None], geo.self_loc[:, None], loc]
+        edges = _edge_frames(reader, d, t0 + lag, t1 + lag, **window)
         if edges is not None:
             xs, xl = edges[0], edges[1][:, idx]
             row -= np.einsum("ep,epa->pa", xs, _conj(xl))
         cross[:, j * a : (j + 1) * a] = row * valid
-    del products
-    return LocalNormalEquations(gram, cross, neighbors, n_samples, lag, n_history)
+    energy = products[index[0]][geo.labels, geo.self_loc, geo.self_loc].real.copy()
+    edges = _edge_frames(reader, 0, t0 + lag, hi, **window)
+    if edges is not None:
+        energy -= np.sum(np.abs(edges[0]) ** 2, axis=0)
+    return LocalNormalEquations(gram, cross, geo.neighbors, t1 - t0 + 1, lag, n_history, energy)

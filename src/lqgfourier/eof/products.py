@@ -223,8 +223,14 @@ def _stream_products(
     groups: list[np.ndarray] | None,
     chunk: int,
     progress: bool = False,
-) -> np.ndarray:
-    """One pass over the frames accumulating ``S_d`` (per group, or for all features)."""
+    *,
+    split: int | None = None,
+) -> Any:
+    """One pass over the frames accumulating ``S_d`` (per group, or for all features).
+
+    With ``split``, returns ``(at_split, total)``: the sums over ``s < split`` and over
+    every ``s`` (a copy of the accumulators when the pass reaches frame ``split``).
+    """
     from tqdm.auto import tqdm
 
     chunk = check_int(chunk, "chunk", minimum=1)
@@ -241,8 +247,13 @@ def _stream_products(
         leave=False,
         disable=not progress,
     )
-    for c0 in range(0, reader.n_frames, chunk):
-        c1 = min(reader.n_frames, c0 + chunk)
+    # Chunk boundaries, with one at ``split`` so that the snapshot falls between chunks.
+    bounds = sorted(set(range(0, reader.n_frames, chunk)) | ({split} if split else set()))
+    stops = [*bounds[1:], reader.n_frames]
+    at_split = None
+    for c0, c1 in zip(bounds, stops, strict=True):
+        if c0 == split:
+            at_split = out.copy()
         bar.update(c1 - c0)
         current = reader.read(c0, c1)
         ext = np.concatenate([previous, current]) if len(previous) else current
@@ -275,19 +286,25 @@ def _stream_products(
                 out[i, k, :n_k, :n_k] += prod
         previous = ext[len(ext) - min(dmax, len(ext)) :] if dmax else ext[:0]
     bar.close()
-    return out
+    if split is None:
+        return out
+    return (out.copy() if at_split is None else at_split), out
 
 
-def _edge_frames(reader: _Frames, d: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """Frames ``(x(s), x(s-d))`` for ``s`` in ``[d, a) U (b, T)``: what a window omits.
+def _edge_frames(
+    reader: _Frames, d: int, a: int, b: int, *, lo: int = 0, hi: int | None = None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Frames ``(x(s), x(s-d))`` for ``s`` in ``[max(lo, d), a) U (b, hi]``: what a window
+    omits from a product summed over ``s`` in ``[max(lo, d), hi]`` (default: all frames).
 
     The window sum ``sum_{s=a}^{b} x(s) x(s-d)^H`` equals ``S_d - xs.T @ conj(xl)``.
     """
-    t_end = reader.n_frames
+    t_end = reader.n_frames if hi is None else hi + 1
+    start = max(lo, d)
     heads, lagged = [], []
-    if a > d:
-        heads.append(reader.read(d, a))
-        lagged.append(reader.read(0, a - d))
+    if a > start:
+        heads.append(reader.read(start, a))
+        lagged.append(reader.read(start - d, a - d))
     if b < t_end - 1:
         heads.append(reader.read(b + 1, t_end))
         lagged.append(reader.read(b + 1 - d, t_end - d))

@@ -3,6 +3,7 @@
 from .battle import (
     ATMOSPHERES,
     PRESETS,
+    STUDY_CODE_FACTS,
     STUDY_RESULTS,
     AtmosphereOutcome,
     BattleResult,
@@ -30,6 +31,7 @@ __all__ = [
     "LOOPS",
     "METRICS",
     "PRESETS",
+    "STUDY_CODE_FACTS",
     "STUDY_RESULTS",
     "STUDY_TELEMETRY",
     "AtmosphereOutcome",

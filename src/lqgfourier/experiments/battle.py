@@ -16,10 +16,12 @@ from ..evaluation.contrast import ContrastCurve, contrast_curves
 from ..evaluation.open_loop import ReplayResult, replay
 from ..predictors import EOF, PFC, Integrator, LeakyIntegrator
 from ..predictors.base import Predictor
+from .study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE, STUDY_RESULTS
 
 __all__ = [
     "ATMOSPHERES",
     "PRESETS",
+    "STUDY_CODE_FACTS",
     "STUDY_RESULTS",
     "AtmosphereOutcome",
     "BattleResult",
@@ -33,18 +35,6 @@ ATMOSPHERES = ("single-7", "single-14", "maunakea")
 
 
 """The study's simulated atmospheres, in its table's order."""
-
-
-STUDY_RESULTS: dict[str, dict[str, tuple[float, float]]] = {
-    "single-7": {"integrator": (6.45, 0.9), "pfc": (3.31, 0.2), "eof": (1.75, 0.2)},
-    "single-14": {"integrator": (12.84, 1.1), "pfc": (6.48, 0.46), "eof": (0.67, 0.11)},
-    "maunakea": {"integrator": (36.84, 1.54), "pfc": (19.39, 2.37), "eof": (7.19, 0.30)},
-}
-
-
-"""The study's table "Estimation of Strehl improvements": WFE mean and std in nm over the
-inner 7 m at lag 2 (see the conventions page, docs/conventions.rst). Its EOF is the global
-EOF."""
 
 
 @dataclass(frozen=True)
@@ -127,8 +117,9 @@ PRESETS: dict[str, BattleSizes] = {
         note=(
             "quick preset: 10 000 training frames for every predictor and 2 000 test "
             "frames; the study trained the global EOF on 60 000 (90 000 at 7 m/s) frames "
-            "and tested on 10 000, and a global EOF of 6 912 features overfits 10 000 "
-            "frames, so its row here is not the study's EOF"
+            "and tested on 10 000: with 10 000 frames for 5 412 features the global EOF "
+            "is data-limited, and its regularisation, chosen on the training frames, "
+            "takes it towards the quasi-integrator"
         ),
     ),
     "paper": BattleSizes(
@@ -152,8 +143,10 @@ def battle_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Predi
     ``integrator`` is the study's quasi-integrator (the baseline), ``leaky`` a classic AO
     integrator (gain 0.5, no leak: any leak leaves a share of the large low-order
     wavefront uncorrected) replayed as its equivalent predictor, ``pfc`` the Fourier
-    Kalman predictor with edge handling, ``eof`` the study's global EOF (``n_history=3``,
-    ``alpha=1``) and ``eof-local`` the local EOF (radius 2 pixels).
+    Kalman predictor with edge handling, ``eof`` the study's global EOF (``n_history=3``)
+    and ``eof-local`` the local EOF (radius 2 pixels), both with the defaults of
+    :class:`~lqgfourier.EOF`: ``alpha``, the target form and (global) the rank chosen on
+    the training frames by the time-blocked hold-out.
 
     Parameters
     ----------
@@ -176,8 +169,8 @@ def battle_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Predi
         "integrator": Integrator(lag=lag),
         "leaky": LeakyIntegrator(gain=0.5, lag=lag),
         "pfc": PFC(lag=lag, progress=progress),
-        "eof": EOF(lag=lag, n_history=3, alpha=1.0, progress=progress),
-        "eof-local": EOF(lag=lag, n_history=3, alpha=1.0, local_radius=2, progress=progress),
+        "eof": EOF(lag=lag, n_history=3, progress=progress),
+        "eof-local": EOF(lag=lag, n_history=3, local_radius=2, progress=progress),
     }
 
 
@@ -256,6 +249,45 @@ class BattleResult:
     wavelength_nm: float
     seconds: float
 
+    def eof_choices(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """What each EOF chose on its training frames, by atmosphere and predictor.
+
+        Returns
+        -------
+        dict
+            ``{atmosphere: {predictor: choice}}`` with ``alpha_relative`` (None for a
+            numeric ``alpha``), ``alpha_nm2`` (absolute; the median over pixels for a
+            local EOF), ``target``, ``rank`` (None: dense) and ``criterion_ratio`` (the
+            criterion's RMS over the quasi-integrator's on the validation block).
+        """
+        out: dict[str, dict[str, dict[str, Any]]] = {}
+        for name, outcome in self.outcomes.items():
+            for label, predictor in outcome.predictors.items():
+                if isinstance(predictor, EOF):
+                    out.setdefault(name, {})[label] = _eof_choice(predictor)
+        return out
+
+    def notes(self) -> str:
+        """The table's notes: the EOFs' choices, and what the study's column measured."""
+        lines = []
+        for name, choices in self.eof_choices().items():
+            for label, c in choices.items():
+                alpha = (
+                    f"alpha {c['alpha_nm2']:.3g} nm^2"
+                    if c["alpha_relative"] is None
+                    else f"alpha {c['alpha_relative']:.3g} x the mean eigenvalue "
+                    f"({c['alpha_nm2']:.3g} nm^2"
+                    + (" median over pixels)" if label != "eof" else ")")
+                )
+                rank = "dense" if c["rank"] is None else f"rank {c['rank']}"
+                ratio = c["criterion_ratio"]
+                checked = "" if ratio is None else f"; hold-out {ratio:.3f}x the integrator"
+                lines.append(f"- {name} {label}: {alpha}, {c['target']} target, {rank}{checked}")
+        head = "EOF choices (on the training frames only):"
+        facts = " ".join(STUDY_CODE_FACTS[:2])
+        study = f"The study's column: {facts} (These facts were {STUDY_CODE_PROVENANCE}.)"
+        return "\n".join([head, *lines, "", study]) if lines else study
+
     def rows(self) -> list[dict[str, Any]]:
         """One tidy row per (atmosphere, predictor), with the study's numbers beside."""
         out = []
@@ -286,8 +318,18 @@ class BattleResult:
                 )
         return out
 
-    def table(self) -> str:
-        """The study's table with ours beside it, as Markdown."""
+    def table(self, *, notes: bool = True) -> str:
+        """The study's table with ours beside it, as Markdown, and its notes below.
+
+        Parameters
+        ----------
+        notes : bool, optional
+            Append :meth:`notes` after a blank line (default True).
+
+        Returns
+        -------
+        str
+        """
         from ..core.metrics import strehl
 
         lines = [
@@ -314,7 +356,22 @@ class BattleResult:
                 f"{'' if r['study_ratio'] is None else format(r['study_ratio'], '.3f')} | "
                 f"{study_strehl} |"
             )
-        return "\n".join(lines)
+        return "\n".join(lines) + ("\n\n" + self.notes() if notes else "")
+
+
+def _eof_choice(predictor: EOF) -> dict[str, Any]:
+    selection = predictor.selection_
+    alpha = np.median(np.atleast_1d(predictor.alpha_))
+    ratio = None
+    if selection is not None and selection.baseline > 0:
+        ratio = float(np.sqrt(selection.score / selection.baseline))
+    return {
+        "alpha_relative": None if selection is None else float(selection.alpha),
+        "alpha_nm2": float(alpha),
+        "target": predictor.target_,
+        "rank": predictor.rank_,
+        "criterion_ratio": ratio,
+    }
 
 
 def _window(test: Screens, start: int, n_frames: int) -> slice:

@@ -14,7 +14,13 @@ from ..evaluation.open_loop import ReplayResult, replay
 from ..predictors import EOF, PFC, Integrator, LeakyIntegrator
 from ..predictors.base import Predictor
 
-__all__ = ["STUDY_TELEMETRY", "TelemetryOutcome", "run_telemetry_battle", "telemetry_predictors"]
+__all__ = [
+    "STUDY_TELEMETRY",
+    "TELEMETRY_HISTORIES",
+    "TelemetryOutcome",
+    "run_telemetry_battle",
+    "telemetry_predictors",
+]
 
 
 STUDY_TELEMETRY: dict[str, tuple[float, float]] = {
@@ -28,12 +34,20 @@ STUDY_TELEMETRY: dict[str, tuple[float, float]] = {
 tip/tilt in arcsec, so only the ratios compare."""
 
 
+TELEMETRY_HISTORIES = (5, 10, 20, 40, 80)
+
+
+"""The EOF's candidate history lengths on telemetry (frames), a doubling grid."""
+
+
 def telemetry_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Predictor]:
     """The telemetry battle's unfitted predictors, by report name.
 
     On tip/tilt the disturbance is a few vibration peaks on a slow drift: PFC fits them
     with its noise variance estimated from the PSD floor (telemetry is noisy), and the EOF
-    uses a 30-frame history (a few vibration periods at 1 kHz).
+    chooses its history length among 5, 10, 20, 40 and 80 frames (up to a few vibration
+    periods at 1 kHz), its ``alpha`` and its target form on the last fifth of the
+    training frames (:class:`~lqgfourier.EOF`'s defaults).
 
     Parameters
     ----------
@@ -56,7 +70,7 @@ def telemetry_predictors(*, lag: int = 2, progress: bool = True) -> dict[str, Pr
         "integrator": Integrator(lag=lag),
         "leaky": LeakyIntegrator(gain=0.5, lag=lag),
         "pfc": PFC(lag=lag, noise_var="auto", progress=progress),
-        "eof": EOF(lag=lag, n_history=30, alpha=1e-3, alpha_scale="relative"),
+        "eof": EOF(lag=lag, n_history=TELEMETRY_HISTORIES),
     }
 
 

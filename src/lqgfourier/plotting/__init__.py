@@ -3,6 +3,7 @@
 from .maps import plot_margin_map, plot_rejection_map
 from .movie import movie_frames, plot_residual_panels, write_residual_movie
 from .responses import plot_bode, plot_nyquist
+from .selection import plot_eof_ranks, plot_eof_selection
 from .spectra import plot_psd_peaks
 from .sweeps import plot_sweep, save_sweep_plot
 from .time_domain import plot_contrast_curves, plot_rms_time
@@ -12,6 +13,8 @@ __all__ = [
     "movie_frames",
     "plot_bode",
     "plot_contrast_curves",
+    "plot_eof_ranks",
+    "plot_eof_selection",
     "plot_margin_map",
     "plot_nyquist",
     "plot_psd_peaks",

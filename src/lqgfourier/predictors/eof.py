@@ -8,27 +8,32 @@ function of the ``n_history`` newest frames,
           F = P D^T (D D^T + \alpha I)^{-1},
 
 learnt from training data by regularised least squares (the reference study
-[Fowler2022]_: ``alpha = 1``, ``n_history = 3``, 60 000 training vectors). The *global*
-EOF regresses every pupil pixel on all pupil pixels of the history; the *local* EOF
-(``local_radius=r``) regresses each pixel on the pixels within ``r`` of it only, the
-spatially localised filter of [GuyonMales2017]_: far fewer parameters, so it learns from
-far fewer frames. The numerical core is :mod:`lqgfourier.eof`.
+[Fowler2022]_: ``alpha = 1`` for phase in rad^2, ``n_history = 3``, 60 000 training
+vectors). By default ``alpha`` and the target form are chosen on the training frames by a
+time-blocked hold-out, and the regression may target the increment ``x(t + lag) - x(t)``,
+whose ridge shrinks towards the quasi-integrator. The *global* EOF regresses every pupil
+pixel on all pupil pixels of the history; the *local* EOF (``local_radius=r``) regresses
+each pixel on the pixels within ``r`` of it only, the spatially localised filter of
+[GuyonMales2017]_: far fewer parameters, so it learns from far fewer frames. The numerical
+core is :mod:`lqgfourier.eof`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ..core.data import DataSet, Screens
 from ..core.validation import check_int, check_positive
-from ..eof.cvxpy_form import CvxpyRidge, solve_local_cvxpy
+from ..eof.cvxpy_form import fit_cvxpy
 from ..eof.filter import compile_filter, fir_blocks, fir_transfer_function, mode_fir
+from ..eof.fitting import fit_global_ridge, fit_local_ridge
 from ..eof.geometry import neighbor_indices, square_tiles
-from ..eof.normal_equations import history_normal_equations, local_normal_equations
 from ..eof.products import DEFAULT_CHUNK
-from ..eof.ridge import regularisation, solve_ridge, solve_ridge_batched
+from ..eof.records import RidgeFit, RidgeSelection
+from ..eof.selection import check_history, check_selection
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -51,73 +56,102 @@ class EOF(BasePredictor):
 
     Fits ``F = P D^T (D D^T + alpha I)^{-1}`` [GuyonMales2017]_ [Fowler2022]_, where the
     columns of ``D`` are the history vectors ``h(t) = [x(t), ..., x(t - n_history + 1)]``
-    of the training frames and those of ``P`` the targets ``x(t + lag)``. On
+    of the training frames and those of ``P`` the targets: ``x(t + lag)`` (the absolute
+    form), or ``x(t + lag) - x(t)`` (the increment form, predicted as ``x(t) + F h(t)``:
+    its ridge shrinks towards the quasi-integrator, not towards zero). On
     :class:`~lqgfourier.Screens` the features are the pupil pixels (``screens.pupil``)
     in C order; on :class:`~lqgfourier.Modes` the columns (real or complex; complex modes
     use ``D^H``).
 
-    The default solver streams ``D D^T`` and ``P D^T`` over chunks of frames without ever
-    building ``D`` (a 90 000-frame ``.npy`` memmap works), in float64 whatever the
-    frames' dtype (float32 normal equations lose the information of nearly collinear
-    frames), and solves by Cholesky (:func:`lqgfourier.eof.solve_ridge`).
+    ``D D^T`` and ``P D^T`` are streamed over chunks of frames without ever building
+    ``D`` (a 90 000-frame ``.npy`` memmap works), in float64 whatever the frames' dtype.
+    With ``alpha="auto"`` (default) one eigendecomposition of the Gram gives the filter
+    for every ``alpha`` of a grid; the last ``holdout`` of the training frames scores them
+    (a time-blocked hold-out, :mod:`lqgfourier.eof.selection`), the best ``alpha`` and
+    target form are kept, and the filter is refitted on every training frame.
 
     Parameters
     ----------
     lag : int, optional
         Frames between the newest history frame and the predicted frame, ``>= 1``
         (default 2).
-    n_history : int, optional
-        Frames in the history vector, ``>= 1`` (default 3).
-    alpha : float, optional
-        Ridge regularisation ``>= 0`` (default 1.0, the study's). With
-        ``alpha_scale="absolute"`` it is added to ``D D^T``, whose unit is the data's
-        unit squared times samples (nm^2 x samples for screens in nm): ``alpha = 1`` is
-        negligible for atmospheric screens. With ``alpha_scale="relative"`` it is a
-        fraction of the mean eigenvalue of ``D D^T`` (``trace / n_features``), scale-free.
+    n_history : int or sequence of int, optional
+        Frames in the history vector, ``>= 1`` (default 3); a sequence of candidates is
+        chosen among by the criterion (``alpha="auto"`` only; each costs one fit).
+    alpha : float or "auto", optional
+        Ridge regularisation ``>= 0``, or ``"auto"`` (default): the relative value of
+        ``alphas`` that minimises the criterion. A number is in the unit of
+        ``alpha_scale``: ``"absolute"`` adds it to ``D D^T`` (the data's unit squared times
+        samples; the study's ``alpha = 1`` is in rad^2 at 500 nm, 6333 nm^2 for screens in
+        nm), ``"relative"`` makes it a fraction of the mean eigenvalue of ``D D^T``.
     alpha_scale : {"absolute", "relative"}, optional
-        Unit of ``alpha`` (default ``"absolute"``).
+        Unit of a numeric ``alpha`` (default ``"absolute"``).
+    target : {"auto", "absolute", "increment"}, optional
+        Regression target (default ``"auto"``: chosen by the criterion with
+        ``alpha="auto"``; the absolute form, the study's, with a numeric ``alpha``).
+    criterion : {"holdout", "gcv"}, optional
+        What ``"auto"`` minimises (default ``"holdout"``): the error on the last
+        ``holdout`` of the training frames of a filter fitted on the others, or
+        generalised cross-validation on all of them (which treats neighbouring frames as
+        independent and under-regularises; see the EOF guide).
+    holdout : float, optional
+        Fraction of the training frames in the validation block, in (0, 1); default 0.2.
+    alphas : sequence of float, optional
+        Relative grid of ``alpha="auto"`` (default :data:`lqgfourier.eof.DEFAULT_ALPHAS`,
+        1e-10 to 1e5).
+    rank : int, "auto" or None, optional
+        Global EOF only. A low-rank filter ``U_r U_r^T F``: the dense filter projected on
+        the ``rank`` leading directions of its predictions (reduced-rank regression), so
+        that ``predict`` and ``step`` cost ``rank (K + p)`` instead of ``p K``. ``"auto"``
+        (default): with ``alpha="auto"``, the smallest rank whose criterion RMS is within
+        :data:`lqgfourier.eof.RANK_TOLERANCE` of the dense filter's (dense if no rank
+        below break-even qualifies); dense with a numeric ``alpha``. None: dense.
     local_radius : int, optional
         None (default): global EOF. An integer ``r >= 0``: local EOF, each pupil pixel
         predicted from the pupil pixels within ``r`` pixels along each axis (a
-        ``(2r + 1) x (2r + 1)`` patch) in each history frame. Every pixel has its own
-        small system; all are formed and solved in one vectorised pass. On Modes only
-        ``r = 0`` exists: each mode predicted from its own history (a diagonal filter).
+        ``(2r + 1) x (2r + 1)`` patch) in each history frame, with one shared relative
+        ``alpha`` and target form under ``"auto"``. On Modes only ``r = 0`` exists: each
+        mode predicted from its own history (a diagonal filter).
     solver : {"cholesky", "cvxpy"}, optional
-        ``"cholesky"`` (default): closed form. ``"cvxpy"``: the same problem as a
-        DPP-compliant cvxpy problem in Gram-matrix form
-        (:class:`lqgfourier.eof.CvxpyRidge`), which accepts ``l1`` and
-        ``max_gain``; refitting with another ``alpha`` on the same data reuses the
-        compiled problem. It suits small modal problems and local filters (one compiled
-        problem re-solved per pixel), not the full-size global screen problem (refused
-        above 200 000 unknowns). Real data only.
+        ``"cholesky"`` (default): closed form. ``"cvxpy"``: a cvxpy problem in Gram form
+        (:class:`lqgfourier.eof.CvxpyRidge`) that accepts ``l1`` and ``max_gain``: real
+        data, a numeric ``alpha``, the absolute form, at most 200 000 unknowns.
     l1 : float, optional
-        L1 penalty ``l1 * sum |F|`` (cvxpy only; same unit as an absolute ``alpha``, or
-        relative to the mean eigenvalue with ``alpha_scale="relative"``). Default 0.
+        L1 penalty ``l1 * sum |F|`` (cvxpy only; same unit as ``alpha``). Default 0.
     max_gain : float, optional
         Bound on ``|H_ab(exp(i w))|`` for every input/output entry of the FIR filter
         on 64 frequencies in ``[0, pi]`` (cvxpy only). Default None.
     dtype : {numpy.float64, numpy.float32}, optional
         Precision of the filter applied in :meth:`predict` and :meth:`step` (default
-        float64; float32 halves the memory traffic). Fitting is always float64; a
-        change of ``dtype`` after fitting takes effect without refitting.
+        float64). Fitting is always float64; a change of ``dtype`` after fitting takes
+        effect without refitting.
     chunk : int, optional
         Frames per chunk when streaming in :meth:`fit` and :meth:`predict` (default
         4096): bounds the temporaries to ``chunk x n_features`` values.
     progress : bool, optional
-        A tqdm progress bar over the training frames in :meth:`fit` (default False; the
-        battle turns it on for the long global fits).
+        A tqdm progress bar over the training frames in :meth:`fit` (default False).
 
     Attributes
     ----------
     coef_ : ndarray
-        Global: the filter ``F``, shape ``(p, n_history * p)``, block ``j`` (columns
-        ``j p .. (j+1) p``) multiplying ``x(t - j)``. Local: shape
-        ``(p, n_history, a)``, the weight of neighbour ``neighbors_[q, m]`` of history
-        frame ``j`` for pixel ``q``.
+        Global: the filter ``F`` to the absolute target (the increment form's identity
+        included), shape ``(p, n_history * p)``, block ``j`` multiplying ``x(t - j)``.
+        Local: shape ``(p, n_history, a)``, the weight of neighbour ``neighbors_[q, m]``
+        of history frame ``j`` for pixel ``q``.
     neighbors_ : ndarray of int, shape (p, a), or None
         Local EOF: feature index of each neighbour, -1 outside the pupil.
     alpha_ : float or ndarray
         Absolute regularisation used (per pixel for a local EOF).
+    target_ : str
+        Target form fitted: ``"absolute"`` or ``"increment"``.
+    rank_ : int or None
+        Rank of the low-rank global filter; None for a dense one.
+    selection_ : RidgeSelection or None
+        With ``alpha="auto"``: the criterion curves and the choices
+        (:class:`lqgfourier.eof.RidgeSelection`; :func:`lqgfourier.plot_eof_selection`
+        draws them).
+    n_history_ : int
+        History length fitted.
     n_features_ : int
         ``p``: pupil pixels, or modes.
     n_samples_ : int
@@ -166,9 +200,14 @@ class EOF(BasePredictor):
         self,
         *,
         lag: int = 2,
-        n_history: int = 3,
-        alpha: float = 1.0,
+        n_history: int | Sequence[int] = 3,
+        alpha: float | Literal["auto"] = "auto",
         alpha_scale: Literal["absolute", "relative"] = "absolute",
+        target: Literal["auto", "absolute", "increment"] = "auto",
+        criterion: Literal["holdout", "gcv"] = "holdout",
+        holdout: float = 0.2,
+        alphas: Sequence[float] | None = None,
+        rank: int | Literal["auto"] | None = "auto",
         local_radius: int | None = None,
         solver: Literal["cholesky", "cvxpy"] = "cholesky",
         l1: float = 0.0,
@@ -181,6 +220,11 @@ class EOF(BasePredictor):
         self.n_history = n_history
         self.alpha = alpha
         self.alpha_scale = alpha_scale
+        self.target = target
+        self.criterion = criterion
+        self.holdout = holdout
+        self.alphas = alphas
+        self.rank = rank
         self.local_radius = local_radius
         self.solver = solver
         self.l1 = l1
@@ -191,19 +235,29 @@ class EOF(BasePredictor):
 
     # -- hyperparameters -------------------------------------------------------------------
     def _validated(self) -> dict[str, Any]:
+        auto = isinstance(self.alpha, str) and self.alpha == "auto"
         out: dict[str, Any] = {
             "lag": self._validated_lag(),
-            "n_history": check_int(self.n_history, "n_history", minimum=1),
-            "alpha": check_positive(self.alpha, "alpha", allow_zero=True),
+            "n_history": check_history(self.n_history, auto=auto),
+            "alpha": "auto" if auto else check_positive(self.alpha, "alpha", allow_zero=True),
             "chunk": check_int(self.chunk, "chunk", minimum=1),
             "l1": check_positive(self.l1, "l1", allow_zero=True),
         }
-        if self.alpha_scale not in ("absolute", "relative"):
-            raise ValueError(
-                f"alpha_scale must be 'absolute' or 'relative', got {self.alpha_scale!r}"
-            )
-        if self.solver not in ("cholesky", "cvxpy"):
-            raise ValueError(f"solver must be 'cholesky' or 'cvxpy', got {self.solver!r}")
+        for name, value, allowed in (
+            ("alpha_scale", self.alpha_scale, ("absolute", "relative")),
+            ("target", self.target, ("auto", "absolute", "increment")),
+            ("criterion", self.criterion, ("holdout", "gcv")),
+            ("solver", self.solver, ("cholesky", "cvxpy")),
+        ):
+            if value not in allowed:
+                raise ValueError(
+                    f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}"
+                )
+        check_selection(self.holdout, self.alphas)
+        if self.rank not in (None, "auto"):
+            check_int(self.rank, "rank", minimum=1)
+            if self.local_radius is not None:
+                raise ValueError("rank applies to the global EOF; use rank=None with local_radius")
         if self.local_radius is not None:
             check_int(self.local_radius, "local_radius", minimum=0)
         out["max_gain"] = (
@@ -211,6 +265,11 @@ class EOF(BasePredictor):
         )
         if self.solver == "cholesky" and (out["l1"] > 0 or out["max_gain"] is not None):
             raise ValueError("l1 and max_gain need solver='cvxpy'; the closed form has neither")
+        if self.solver == "cvxpy" and (auto or self.target == "increment"):
+            raise ValueError(
+                "solver='cvxpy' takes a numeric alpha and the absolute target; pass e.g. "
+                "alpha=1.0 and target='absolute', or use solver='cholesky'"
+            )
         try:
             dtype = np.dtype(self.dtype)
         except TypeError:
@@ -249,119 +308,80 @@ class EOF(BasePredictor):
                 )
         self.n_features_ = p
         self.neighbors_: np.ndarray | None = None
-        if self.local_radius is None:
-            self._fit_global(frames, mask, params)
+        self.factors_: tuple[np.ndarray, np.ndarray] | None = None
+        self.selection_: RidgeSelection | None = None
+        self.target_ = "absolute"
+        if self.solver == "cvxpy":
+            self._fit_cvxpy(frames, mask, params)
         else:
-            self._fit_local(frames, mask, params)
-        self.n_history_ = params["n_history"]
+            self._fit_closed_form(frames, mask, params)
+        self.rank_ = None if self.factors_ is None else int(self.factors_[0].shape[1])
         self._lag = params["lag"]  # predict uses the lag the filter was fitted for
         self._compile()
 
-    def _fit_global(self, frames: Any, mask: np.ndarray | None, params: dict[str, Any]) -> None:
-        ne = history_normal_equations(
-            frames,
-            lag=params["lag"],
-            n_history=params["n_history"],
-            mask=mask,
-            chunk=params["chunk"],
-            progress=bool(self.progress),
-        )
-        self.n_samples_ = ne.n_samples
-        if self.solver == "cholesky":
-            self.coef_, self.alpha_ = solve_ridge(
-                ne.gram,
-                ne.cross,
-                alpha=params["alpha"],
-                alpha_scale=self.alpha_scale,
-                n_samples=ne.n_samples,
-                overwrite=True,
-            )
-            return
-        n_targets, n_features = ne.cross.shape
-        alpha_abs = float(regularisation(ne.gram, params["alpha"], self.alpha_scale))
-        l1_abs = float(regularisation(ne.gram, params["l1"], self.alpha_scale))
-        if params["alpha"] == 0 and ne.n_samples < n_features and params["l1"] == 0:
-            raise ValueError(
-                f"alpha=0 needs at least as many training samples as features "
-                f"({n_features}), got {ne.n_samples}; pass more training frames or alpha > 0"
-            )
-        problem = self._cvxpy_problem(n_targets, n_features, params, data_parameters=False)
-        self.coef_ = problem.solve(ne.gram, ne.cross, alpha=alpha_abs, l1=l1_abs)
-        self.alpha_ = alpha_abs
-
-    def _fit_local(self, frames: Any, mask: np.ndarray | None, params: dict[str, Any]) -> None:
+    def _geometry(self, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         if mask is None:  # Modes, radius 0: each mode is its own only neighbour
-            neighbors = np.arange(self.n_features_)[:, None]
-            tiles = np.arange(self.n_features_)
+            return np.arange(self.n_features_)[:, None], np.arange(self.n_features_)
+        radius = int(self.local_radius)  # type: ignore[arg-type]
+        return neighbor_indices(mask, radius), square_tiles(mask, radius)
+
+    def _fit_closed_form(
+        self, frames: Any, mask: np.ndarray | None, params: dict[str, Any]
+    ) -> None:
+        options = {
+            "lag": params["lag"],
+            "n_history": params["n_history"],
+            "alpha": params["alpha"],
+            "mask": mask,
+            "alpha_scale": self.alpha_scale,
+            "target": self.target,
+            "criterion": self.criterion,
+            "holdout": float(self.holdout),
+            "alphas": self.alphas,
+            "chunk": params["chunk"],
+            "progress": bool(self.progress),
+        }
+        fit: RidgeFit
+        if self.local_radius is None:
+            fit = fit_global_ridge(frames, rank=self.rank, **options)
+            self.coef_ = np.ascontiguousarray(fit.coef[0])
+            self.alpha_ = float(fit.alpha[0])
+            self.factors_ = fit.factors
         else:
-            radius = int(self.local_radius)  # type: ignore[arg-type]
-            neighbors = neighbor_indices(mask, radius)
-            tiles = square_tiles(mask, radius)
-        ne = local_normal_equations(
+            neighbors, tiles = self._geometry(mask)
+            fit = fit_local_ridge(frames, neighbors, tiles=tiles, **options)
+            self.coef_ = fit.coef[:, 0].reshape(self.n_features_, fit.n_history, -1)
+            self.neighbors_ = neighbors
+            self.alpha_ = fit.alpha
+        self.n_history_ = fit.n_history
+        self.n_samples_ = fit.n_samples
+        self.target_ = fit.target
+        self.selection_ = fit.selection
+
+    def _fit_cvxpy(self, frames: Any, mask: np.ndarray | None, params: dict[str, Any]) -> None:
+        neighbors, tiles = (None, None) if self.local_radius is None else self._geometry(mask)
+        coef, alpha, n_samples, self._cvxpy = fit_cvxpy(
             frames,
-            neighbors,
             lag=params["lag"],
             n_history=params["n_history"],
+            alpha=params["alpha"],
+            alpha_scale=self.alpha_scale,
+            l1=params["l1"],
+            max_gain=params["max_gain"],
             mask=mask,
+            neighbors=neighbors,
             tiles=tiles,
             chunk=params["chunk"],
             progress=bool(self.progress),
+            problem=getattr(self, "_cvxpy", None),
         )
-        self.n_samples_ = ne.n_samples
-        valid = ne.valid
-        if self.solver == "cholesky":
-            coef, alpha_abs = solve_ridge_batched(
-                ne.gram,
-                ne.cross,
-                alpha=params["alpha"],
-                alpha_scale=self.alpha_scale,
-                valid=valid,
-                n_samples=ne.n_samples,
-            )
-        else:
-            alpha_abs = regularisation(ne.gram, params["alpha"], self.alpha_scale, valid=valid)
-            l1_abs = regularisation(ne.gram, params["l1"], self.alpha_scale, valid=valid)
-            if (
-                params["alpha"] == 0
-                and params["l1"] == 0
-                and ne.n_samples < int(valid.sum(1).max())
-            ):
-                raise ValueError(
-                    f"alpha=0 needs at least as many training samples as features, got "
-                    f"{ne.n_samples}; pass more training frames or alpha > 0"
-                )
-            problem = self._cvxpy_problem(1, ne.cross.shape[1], params, data_parameters=True)
-            coef = solve_local_cvxpy(problem, ne.gram, ne.cross, valid, alpha_abs, l1_abs)
-        p, a = neighbors.shape
-        self.coef_ = coef.reshape(p, params["n_history"], a)
+        self.n_history_ = params["n_history"]
+        self.n_samples_ = n_samples
+        self.alpha_ = alpha
+        self.coef_ = (
+            coef if neighbors is None else coef.reshape(self.n_features_, self.n_history_, -1)
+        )
         self.neighbors_ = neighbors
-        self.alpha_ = alpha_abs
-
-    def _cvxpy_problem(
-        self, n_targets: int, n_features: int, params: dict[str, Any], *, data_parameters: bool
-    ) -> CvxpyRidge:
-        # The compiled problem is kept between fits: refitting with another alpha (or,
-        # for local filters, other data of the same size) only updates parameters.
-        key = (
-            n_targets,
-            n_features,
-            params["n_history"],
-            params["l1"] > 0,
-            params["max_gain"],
-            data_parameters,
-        )
-        cache = getattr(self, "_cvxpy_cache", None)
-        if cache is None or cache[0] != key:
-            problem = CvxpyRidge(
-                n_targets,
-                n_features,
-                n_history=params["n_history"],
-                l1=params["l1"] > 0,
-                max_gain=params["max_gain"],
-                data_parameters=data_parameters,
-            )
-            self._cvxpy_cache = (key, problem)
-        return self._cvxpy_cache[1]
 
     # -- applying the filter ---------------------------------------------------------------
     def _compile(self) -> None:
@@ -370,6 +390,18 @@ class EOF(BasePredictor):
         self._compiled_for = dtype
         cdtype = np.result_type(dtype, np.complex64) if np.iscomplexobj(self.coef_) else dtype
         self._dtype = np.dtype(cdtype)
+        # A low-rank filter applies U (W h), plus x(t) in the increment form; coef_ stays
+        # the dense equivalent for the frequency-domain views.
+        self._lowrank = None
+        if self.factors_ is not None:
+            u, w = self.factors_
+            self._lowrank = (
+                np.ascontiguousarray(u, dtype=cdtype),
+                np.ascontiguousarray(w, dtype=cdtype),
+                self.target_ == "increment",
+            )
+            self._filter = None
+            return
         self._filter = compile_filter(self.coef_, self.neighbors_, self.n_history_, cdtype)
 
     def _ensure_compiled(self) -> None:
@@ -385,7 +417,11 @@ class EOF(BasePredictor):
         n = self.n_history_
         if self.neighbors_ is None:
             stacked = np.concatenate([history[n - 1 - j : n - 1 - j + m] for j in range(n)], 1)
-            return stacked @ self._filter.T
+            if self._lowrank is not None:
+                u, w, identity = self._lowrank
+                out = (stacked @ w.T) @ u.T
+                return out + history[n - 1 : n - 1 + m] if identity else out
+            return stacked @ self._filter.T  # type: ignore[union-attr]
         stacked = np.concatenate([history[n - 1 - j : n - 1 - j + m].T for j in range(n)], 0)
         return (self._filter @ stacked).T
 
@@ -431,7 +467,13 @@ class EOF(BasePredictor):
         dtype = np.result_type(frame.dtype, self._dtype, np.float64)
         if self._n_pushed < self.n_history_:
             return np.full(self.frame_shape_, np.nan, dtype=dtype)
-        y = self._filter @ buffer
+        if self._lowrank is not None:
+            u, w, identity = self._lowrank
+            y = u @ (w @ buffer)
+            if identity:
+                y += buffer[: self.n_features_]
+        else:
+            y = self._filter @ buffer
         if self.kind_ == "screens":
             out = np.zeros(self.frame_shape_, dtype=dtype)
             out[self.pupil_] = y

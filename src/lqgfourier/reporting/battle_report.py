@@ -29,10 +29,13 @@ from .. import io as lfio
 from ..analysis.responses import frequency_response
 from ..core.metrics import strehl
 from ..experiments.battle import STUDY_RESULTS, AtmosphereOutcome, BattleResult
+from ..experiments.study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE
 from ..pfc.peak_fitting import fit_peaks
 from ..pfc.psd import mode_psd
 from ..plotting.battle import bode_figure, psd_panels
 from ..plotting.figures import use_noninteractive_backend
+from ..plotting.selection import plot_eof_ranks, plot_eof_selection
+from ..predictors.eof import EOF
 from ..predictors.pfc import PFC
 from ..transforms.fourier import fourier_modes, wind_frequency_hz
 from .provenance import package_versions, source_commit
@@ -230,6 +233,40 @@ def _rejection_figure(outcome: AtmosphereOutcome, mode: tuple[int, int]) -> Any:
     )
 
 
+def _eof_section(report: Report, result: BattleResult) -> None:
+    """The global EOF's criterion curves: the alpha, form and rank chosen, per atmosphere."""
+    shown: list[tuple[str, EOF]] = []
+    for name, outcome in result.outcomes.items():
+        eof = outcome.predictors.get("eof")
+        if isinstance(eof, EOF) and eof.selection_ is not None:
+            shown.append((name, eof))
+    if not shown:
+        return
+    report.add_heading("The EOF's regularisation, chosen on the training frames", level=2)
+    report.add_text(
+        '`alpha="auto"` fits the global EOF on the first 80 % of its training frames '
+        "and scores every `alpha` of the grid, in both target forms (`x(t + lag)` and the "
+        "increment `x(t + lag) - x(t)`), on the last 20 %, from one eigendecomposition of "
+        "the early Gram; the best is refitted on every training frame. The dashed line is "
+        "the quasi-integrator on the same validation block, which the increment form "
+        "reaches as `alpha` grows. No test frame is used."
+    )
+    for name, eof in shown:
+        selection = eof.selection_
+        assert selection is not None
+        ax = plot_eof_selection(selection, title=f"{name}: global EOF, hold-out criterion")
+        caption = f"{name}: {selection.summary()}."
+        report.add_figure(ax.figure, f"eof-alpha-{name}", caption=caption)
+        if selection.ranks is not None and selection.ranks.size:
+            ax = plot_eof_ranks(selection, title=f"{name}: low-rank global EOF")
+            report.add_figure(
+                ax.figure,
+                f"eof-rank-{name}",
+                caption=f"{name}: the criterion of the reduced-rank filter (the dense filter "
+                "projected on the leading directions of its predictions), at the chosen alpha.",
+            )
+
+
 def write_battle_report(
     result: BattleResult,
     out_dir: str | Path,
@@ -273,7 +310,15 @@ def write_battle_report(
         f"{result.seconds / 60:.1f} min."
     )
     report.add_heading("Residual wavefront error", level=2)
-    report.add_table(result.table(), caption="Ours beside the study's (Fowler et al. 2022).")
+    report.add_table(
+        result.table(notes=False), caption="Ours beside the study's (Fowler et al. 2022)."
+    )
+    report.add_text(result.notes())
+    report.add_heading("What the study's column measured", level=3)
+    report.add_text(
+        "\n".join(f"- {fact}" for fact in STUDY_CODE_FACTS)
+        + f"\n\nThese facts were {STUDY_CODE_PROVENANCE}."
+    )
     errors = [
         f"- {name} / {label}: {text}"
         for name, outcome in result.outcomes.items()
@@ -285,6 +330,8 @@ def write_battle_report(
     if explanation:
         report.add_heading("The quasi-integrator against the study's", level=3)
         report.add_text(explanation)
+
+    _eof_section(report, result)
 
     report.add_heading("Residual RMS versus time", level=2)
     for name, outcome in result.outcomes.items():
@@ -372,6 +419,9 @@ def write_battle_report(
             **setup,
             "wall_time_s": result.seconds,
             **_run_record(command),
+            "eof_choices": result.eof_choices(),
+            "study_code_facts": list(STUDY_CODE_FACTS),
+            "study_code_provenance": STUDY_CODE_PROVENANCE,
             "rows": result.rows(),
         },
     )
@@ -439,6 +489,12 @@ def write_telemetry_report(
     )
     if outcome.errors:
         report.add_text("Failed: " + "; ".join(f"{k}: {v}" for k, v in outcome.errors.items()))
+    eof = outcome.predictors.get("eof")
+    selection = eof.selection_ if isinstance(eof, EOF) else None
+    if selection is not None:
+        report.add_text(f"EOF, chosen on the training frames only: {selection.summary()}.")
+        ax = plot_eof_selection(selection, unit=result.unit, title="EOF: hold-out criterion")
+        report.add_figure(ax.figure, "eof-alpha", caption="The EOF's regularisation curve.")
     ax = plot_rms_time(result, title=f"{outcome.name}: residual RMS")
     report.add_figure(ax.figure, "rms-time", caption="Residual RMS versus time.")
 
@@ -492,6 +548,7 @@ def write_telemetry_report(
             "baseline": result.baseline,
             "errors": dict(outcome.errors),
             "study_nm": {k: list(v) for k, v in STUDY_TELEMETRY.items()},
+            "eof_selection": None if selection is None else selection.summary(),
             **_run_record(command),
             "rows": rows,
         },
