@@ -3,8 +3,6 @@
 from .battle import (
     ATMOSPHERES,
     PRESETS,
-    STUDY_CODE_FACTS,
-    STUDY_RESULTS,
     AtmosphereOutcome,
     BattleResult,
     BattleSizes,
@@ -15,6 +13,7 @@ from .curves import SweepCurve, sweep_curves
 from .learning_curve import TrainingCurve, eof_training_curve
 from .run import run_one, simulate_truth
 from .spec import LAG_RANGE, LOOPS, METRICS, RunSpec, row_columns, run_key
+from .study import STUDY_CODE_FACTS, STUDY_RESULTS
 from .sweep import EXECUTORS, SweepResult, read_sweep_csv, run_sweep
 from .sweep_config import SweepConfig, load_sweep_config, sweep_config_from_dict
 from .telemetry_battle import (

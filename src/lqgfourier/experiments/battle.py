@@ -16,13 +16,13 @@ from ..evaluation.contrast import ContrastCurve, contrast_curves
 from ..evaluation.open_loop import ReplayResult, replay
 from ..predictors import EOF, PFC, Integrator, LeakyIntegrator
 from ..predictors.base import Predictor
+
+# STUDY_RESULTS stays importable from here for scripts written before it moved to .study.
 from .study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE, STUDY_RESULTS
 
 __all__ = [
     "ATMOSPHERES",
     "PRESETS",
-    "STUDY_CODE_FACTS",
-    "STUDY_RESULTS",
     "AtmosphereOutcome",
     "BattleResult",
     "BattleSizes",

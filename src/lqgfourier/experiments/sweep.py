@@ -571,7 +571,10 @@ def _dask(
                 processes=True,
                 local_directory=scratch.name,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
+                # A run's errors reach us through its future; the workers' own ERROR logs
+                # are shutdown races (a heartbeat to a scheduler that has just gone)
+                # that would print tracebacks after a clean SIGTERM.
+                silence_logs=logging.CRITICAL,
             )
         client = Client(cluster)
     futures = []

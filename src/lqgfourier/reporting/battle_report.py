@@ -28,8 +28,8 @@ import numpy as np
 from .. import io as lfio
 from ..analysis.responses import frequency_response
 from ..core.metrics import strehl
-from ..experiments.battle import STUDY_RESULTS, AtmosphereOutcome, BattleResult
-from ..experiments.study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE
+from ..experiments.battle import AtmosphereOutcome, BattleResult
+from ..experiments.study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE, STUDY_RESULTS
 from ..pfc.peak_fitting import fit_peaks
 from ..pfc.psd import mode_psd
 from ..plotting.battle import bode_figure, psd_panels
