@@ -9,44 +9,20 @@ check that it follows the schedule: the turbulence moves continuously, its posit
 integral of its velocity. Last, what a predictor fitted before the turn does after it.
 """
 
-import math
-
 import matplotlib.pyplot as plt
 import numpy as np
 
 import lqgfourier as lf
 
 
-def measured_shift(a, b, max_shift=4):
-    """Sub-pixel (sx, sy) of ``b`` against ``a``: the best integer overlap, refined by
-    a parabola through the normalised correlations around it."""
-    n = a.shape[0]
-    size = 2 * max_shift + 1
-    corr = np.empty((size, size))
-    for sy in range(-max_shift, max_shift + 1):
-        for sx in range(-max_shift, max_shift + 1):
-            pa = a[max(0, -sy) : n - max(0, sy), max(0, -sx) : n - max(0, sx)]
-            pb = b[max(0, sy) : n - max(0, -sy), max(0, sx) : n - max(0, -sx)]
-            pa, pb = pa - pa.mean(), pb - pb.mean()
-            corr[sy + max_shift, sx + max_shift] = np.sum(pa * pb) / math.sqrt(
-                np.sum(pa**2) * np.sum(pb**2)
-            )
-    iy, ix = np.unravel_index(np.argmax(corr), corr.shape)
-    iy, ix = min(max(iy, 1), size - 2), min(max(ix, 1), size - 2)
-
-    def vertex(lo, mid, hi):
-        return 0.5 * (lo - hi) / (lo - 2 * mid + hi)
-
-    dx = vertex(corr[iy, ix - 1], corr[iy, ix], corr[iy, ix + 1])
-    dy = vertex(corr[iy - 1, ix], corr[iy, ix], corr[iy + 1, ix])
-    return ix - max_shift + dx, iy - max_shift + dy
-
-
 def measured_velocity(screens, starts, window):
     """Velocity (m/s) over ``window`` frames from each start, by cross-correlation."""
     scale = screens.pixel_scale_m / (window * screens.dt)
-    shifts = [measured_shift(screens.phase[t], screens.phase[t + window]) for t in starts]
-    return np.array(shifts) * scale
+    shifts = [
+        lf.atmosphere.frame_shift(screens.phase[t], screens.phase[t + window], max_shift=4)
+        for t in starts
+    ]
+    return np.array(shifts)[:, ::-1] * scale  # (sy, sx) -> (vx, vy)
 
 
 # %%

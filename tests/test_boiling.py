@@ -160,34 +160,6 @@ def test_structure_function_matches_von_karman() -> None:
             assert measured / closed == pytest.approx(1.0, abs=0.10), (d, measured / closed)
 
 
-def _shift(a: np.ndarray, b: np.ndarray, max_shift: int) -> tuple[float, float]:
-    """Sub-pixel (sy, sx) maximising the normalised correlation of b[y, x] with a[y-sy, x-sx].
-
-    The integer maximum over the overlaps, refined by a parabola through it and its two
-    neighbours along each axis.
-    """
-    n = a.shape[0]
-    size = 2 * max_shift + 1
-    corr = np.empty((size, size))
-    for sy in range(-max_shift, max_shift + 1):
-        for sx in range(-max_shift, max_shift + 1):
-            pa = a[max(0, -sy) : n - max(0, sy), max(0, -sx) : n - max(0, sx)]
-            pb = b[max(0, sy) : n - max(0, -sy), max(0, sx) : n - max(0, -sx)]
-            pa, pb = pa - pa.mean(), pb - pb.mean()
-            corr[sy + max_shift, sx + max_shift] = np.sum(pa * pb) / math.sqrt(
-                np.sum(pa**2) * np.sum(pb**2)
-            )
-    iy, ix = np.unravel_index(int(np.argmax(corr)), corr.shape)
-    iy, ix = int(np.clip(iy, 1, size - 2)), int(np.clip(ix, 1, size - 2))
-
-    def vertex(lo: float, mid: float, hi: float) -> float:
-        return 0.5 * (lo - hi) / (lo - 2 * mid + hi)
-
-    dy = vertex(corr[iy - 1, ix], corr[iy, ix], corr[iy + 1, ix])
-    dx = vertex(corr[iy, ix - 1], corr[iy, ix], corr[iy, ix + 1])
-    return iy - max_shift + dy, ix - max_shift + dx
-
-
 @pytest.mark.parametrize(("vx", "vy"), [(10.0, 0.0), (0.0, 10.0), (-10.0, 5.0), (5.0, -10.0)])
 def test_wind_moves_boiling_turbulence_towards_plus_velocity(vx: float, vy: float) -> None:
     # docs/conventions.rst, as for hcipy's screens: 48 px over 8 m, frames 0.01 s apart, so
@@ -198,7 +170,7 @@ def test_wind_moves_boiling_turbulence_towards_plus_velocity(vx: float, vy: floa
     # 3 times over; the opposite sign is off by 12 px, a wrong axis by 6 px or more.
     layer = BoilingLayer(vx, vy, tau_s=3.0)
     s = simulate_boiling([layer], n_frames=11, dt=0.01, seed=7)
-    sy, sx = _shift(s.phase[0], s.phase[10], max_shift=8)
+    sy, sx = lf.atmosphere.frame_shift(s.phase[0], s.phase[10], max_shift=8)
     assert sx == pytest.approx(vx * 0.6, abs=1.5)
     assert sy == pytest.approx(vy * 0.6, abs=1.5)
 

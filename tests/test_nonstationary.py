@@ -55,34 +55,6 @@ def _displacement(t0: float, t1: float) -> tuple[float, float]:
     return tuple(v.sum(axis=0) * (t1 - t0) / 2000)  # type: ignore[return-value]
 
 
-def _shift(a: np.ndarray, b: np.ndarray, max_shift: int) -> tuple[float, float]:
-    """Sub-pixel (sy, sx) maximising the normalised correlation of b[y, x] with a[y-sy, x-sx].
-
-    The integer maximum over the overlaps, refined by a parabola through it and its two
-    neighbours along each axis.
-    """
-    n = a.shape[0]
-    size = 2 * max_shift + 1
-    corr = np.empty((size, size))
-    for sy in range(-max_shift, max_shift + 1):
-        for sx in range(-max_shift, max_shift + 1):
-            pa = a[max(0, -sy) : n - max(0, sy), max(0, -sx) : n - max(0, sx)]
-            pb = b[max(0, sy) : n - max(0, -sy), max(0, sx) : n - max(0, -sx)]
-            pa, pb = pa - pa.mean(), pb - pb.mean()
-            corr[sy + max_shift, sx + max_shift] = np.sum(pa * pb) / math.sqrt(
-                np.sum(pa**2) * np.sum(pb**2)
-            )
-    iy, ix = np.unravel_index(int(np.argmax(corr)), corr.shape)
-    iy, ix = int(np.clip(iy, 1, size - 2)), int(np.clip(ix, 1, size - 2))
-
-    def vertex(lo: float, mid: float, hi: float) -> float:
-        return 0.5 * (lo - hi) / (lo - 2 * mid + hi)
-
-    dy = vertex(corr[iy - 1, ix], corr[iy, ix], corr[iy + 1, ix])
-    dx = vertex(corr[iy, ix - 1], corr[iy, ix], corr[iy, ix + 1])
-    return iy - max_shift + dy, ix - max_shift + dx
-
-
 def test_schedule_velocity_and_strength_follow_their_definition() -> None:
     times = np.linspace(0.0, 2.0, 401)
     vx, vy = SCHEDULE.velocity(10.0, 0.0, times)
@@ -113,7 +85,7 @@ def test_measured_velocity_follows_the_schedule(pad_factor: float) -> None:
     )
     px = s.pixel_scale_m
     for t in range(0, 200 - window, 5):
-        sy, sx = _shift(s.phase[t], s.phase[t + window], max_shift=4)
+        sy, sx = lf.atmosphere.frame_shift(s.phase[t], s.phase[t + window], max_shift=4)
         ex, ey = _displacement(t * dt, (t + window) * dt)
         assert sx == pytest.approx(ex / px, abs=0.2), (t, sx, ex / px)
         assert sy == pytest.approx(ey / px, abs=0.2), (t, sy, ey / px)
@@ -148,7 +120,7 @@ def test_wind_change_preset_turns_at_mid_run() -> None:
         2.0 * math.sin(turn) + 13.5 * math.cos(turn),
     )
     for t0, (vx, vy) in ((2, (2.0, 13.5)), (12, (2.0, 13.5)), (22, after), (34, after)):
-        sy, sx = _shift(s.phase[t0], s.phase[t0 + window], max_shift=5)
+        sy, sx = lf.atmosphere.frame_shift(s.phase[t0], s.phase[t0 + window], max_shift=5)
         assert sx == pytest.approx(vx * window * dt / px, abs=0.2), (t0, sx)
         assert sy == pytest.approx(vy * window * dt / px, abs=0.2), (t0, sy)
 

@@ -1,5 +1,6 @@
 """Simulated turbulence: profiles, the von Karman structure function, hcipy screens and
-their cache, and boiling, non-stationary screens from the autoregressive Fourier method.
+their cache, boiling, non-stationary screens from the autoregressive Fourier method, and
+the shift between two frames.
 """
 
 from .boiling import BoilingModel, boiling_model, simulate_boiling
@@ -12,6 +13,7 @@ from .boiling_presets import (
     with_schedule,
 )
 from .cache import cache_dir
+from .displacement import frame_shift
 from .frozen_flow import simulate
 from .profiles import MAUNAKEA, PRESETS, CacheWarning, Layer, profile
 from .schedule import Schedule, StrengthChange, WindChange
@@ -34,6 +36,7 @@ __all__ = [
     "boiling_model",
     "boiling_profile",
     "cache_dir",
+    "frame_shift",
     "profile",
     "simulate",
     "simulate_boiling",
