@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from _provenance import source_state
+from _rst import list_table
 
 import lqgfourier as lf
 
@@ -50,14 +51,6 @@ SUPERVISORS = [
     for w, b, d in itertools.product((50, 100, 200), (0.8, 0.9), (50, 100, 200))
 ]
 DEFAULT_SUPERVISOR = {"window": 100, "better": 0.9, "min_dwell": 100}
-
-
-def list_table(header: list[str], rows: list[list[str]], widths: str) -> str:
-    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {widths}", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" for cell in row[1:]]
-    return "\n".join(lines) + "\n"
 
 
 def screens(stem: str, seed: int) -> tuple[lf.Screens, lf.Screens]:

@@ -29,6 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from _provenance import source_state
+from _rst import list_table
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated" / "reliability_counts.rst"
@@ -93,14 +94,6 @@ def table(cases: list[dict]) -> list[list[str]]:
     totals = [sum(counts[(n, outcome)] for n in CLASSES) for outcome in OUTCOMES]
     rows.append(["all classes", str(sum(totals)), *map(str, totals)])
     return rows
-
-
-def list_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = [".. list-table::", "   :header-rows: 1", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" for cell in row[1:]]
-    return "\n".join(lines) + "\n"
 
 
 def main() -> None:

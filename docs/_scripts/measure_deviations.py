@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 from _provenance import source_state
+from _rst import list_table
 
 import lqgfourier as lf
 from lqgfourier.transforms import edge_transform
@@ -44,14 +45,6 @@ from lqgfourier.transforms import edge_transform
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated"
 SEED, N_TRAIN, N_TEST, LAG = 1, 10_000, 4000, 2
-
-
-def list_table(header: list[str], rows: list[list[str]], widths: str) -> str:
-    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {widths}", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" for cell in row[1:]]
-    return "\n".join(lines) + "\n"
 
 
 def pfc_ratio(train: lf.Screens, test: lf.Screens, measurements=None, **options) -> float:

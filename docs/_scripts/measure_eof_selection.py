@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 from _provenance import source_state
+from _rst import list_table
 
 import lqgfourier as lf
 from lqgfourier.eof import (
@@ -45,14 +46,6 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated"
 SEED, N_TRAIN, N_TEST, LAG = 2, 10_000, 2_000, 2
 RANKS = (64, 128, 256, 362, 512, 1024)
-
-
-def list_table(header: list[str], rows: list[list[str]], widths: str) -> str:
-    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {widths}", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" for cell in row[1:]]
-    return "\n".join(lines) + "\n"
 
 
 def split(name: str) -> tuple[lf.Screens, lf.Screens]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from _rst import list_table
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -127,14 +128,6 @@ def _value(row: dict[str, Any], metric: str) -> float | None:
         return None if fps is None else 1.0 / fps
     value = row.get(metric)
     return None if value is None else float(value)
-
-
-def list_table(header: list[str], rows: list[list[str]], widths: str) -> str:
-    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {widths}", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" if cell else "     -" for cell in row[1:]]
-    return "\n".join(lines) + "\n"
 
 
 def exponent_table(found: dict[tuple[str, str], tuple[list, list, int]]) -> str:

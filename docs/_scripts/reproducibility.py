@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from _provenance import source_state
+from _rst import list_table
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated" / "reliability_reproducibility.rst"
@@ -100,10 +101,7 @@ def main() -> None:
         "relative to the RMS",
         "elements that differ",
     ]
-    lines = [".. list-table::", "   :header-rows: 1", ""]
-    for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines += [f"     - {cell}" for cell in row[1:]]
+    table = list_table(header, rows)
     import numpy
 
     when = datetime.now(UTC).strftime("%Y-%m-%d")
@@ -114,7 +112,7 @@ def main() -> None:
         f"{numpy.__version__} with OpenBLAS, {cores} cores, in {total:.0f} s: "
         f"``simulate('single-14', seed={SEED})`` ({N_FRAMES} frames of 48 x 48), and the "
         f"predictions of PFC and EOF (defaults, lag {LAG}) fitted on its first {N_TRAIN} "
-        f"frames, replayed on the last {N_FRAMES - N_TRAIN}.\n\n" + "\n".join(lines) + "\n"
+        f"frames, replayed on the last {N_FRAMES - N_TRAIN}.\n\n" + table
     )
     print(f"wrote {OUT.relative_to(ROOT)}")
 
