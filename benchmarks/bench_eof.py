@@ -367,6 +367,24 @@ def _scan_summary(values: dict[float, float], chosen: float) -> tuple[float, flo
     return finite[chosen] / finite[best], best, len(values) - len(finite)
 
 
+def _case_record(result, fit_s: float, sel, scan: dict[float, float]) -> dict:
+    """One prediction case: the replay at the chosen alpha beside its hindsight scan."""
+    excess, best, failed = _scan_summary(scan, sel.alpha)
+    return {
+        "eof_nm": result["eof"].mean_nm,
+        "eof_std": result["eof"].std_nm,
+        "integrator_nm": result["integrator"].mean_nm,
+        "ratio": result["eof"].ratio,
+        "fit_s": fit_s,
+        "selection": sel.summary(),
+        "excess": excess,
+        "best_alpha": best,
+        "chosen_alpha": sel.alpha,
+        "scan_size": len(scan),
+        "scan_failed": failed,
+    }
+
+
 def _global_case(profile: str, n_train: int, quick: bool) -> dict:
     """The global EOF with the defaults, and a hindsight scan of alpha on the test set."""
     from lqgfourier.eof import history_normal_equations, solve_ridge
@@ -405,21 +423,7 @@ def _global_case(profile: str, n_train: int, quick: bool) -> dict:
         )
         return scored["eof"].mean_nm
 
-    scan = _scan(evaluate, sel.alpha, quick)
-    excess, best, failed = _scan_summary(scan, sel.alpha)
-    return {
-        "eof_nm": result["eof"].mean_nm,
-        "eof_std": result["eof"].std_nm,
-        "integrator_nm": result["integrator"].mean_nm,
-        "ratio": result["eof"].ratio,
-        "fit_s": fit_s,
-        "selection": sel.summary(),
-        "excess": excess,
-        "best_alpha": best,
-        "chosen_alpha": sel.alpha,
-        "scan_size": len(scan),
-        "scan_failed": failed,
-    }
+    return _case_record(result, fit_s, sel, _scan(evaluate, sel.alpha, quick))
 
 
 def _local_case(profile: str, n_train: int, quick: bool) -> dict:
@@ -446,21 +450,7 @@ def _local_case(profile: str, n_train: int, quick: bool) -> dict:
             return float("nan")
         return lf.replay({"eof": fixed}, test, eval_mask=mask, baseline=None)["eof"].mean_nm
 
-    scan = _scan(evaluate, sel.alpha, quick)
-    excess, best, failed = _scan_summary(scan, sel.alpha)
-    return {
-        "eof_nm": result["eof"].mean_nm,
-        "eof_std": result["eof"].std_nm,
-        "integrator_nm": result["integrator"].mean_nm,
-        "ratio": result["eof"].ratio,
-        "fit_s": fit_s,
-        "selection": sel.summary(),
-        "excess": excess,
-        "best_alpha": best,
-        "chosen_alpha": sel.alpha,
-        "scan_size": len(scan),
-        "scan_failed": failed,
-    }
+    return _case_record(result, fit_s, sel, _scan(evaluate, sel.alpha, quick))
 
 
 STUDY = {  # the reference study: (quasi-integrator nm, EOF nm, EOF / integrator)
