@@ -25,7 +25,7 @@ from ..core.data import DataSet, Modes, Screens
 from ..core.metrics import modal_rms, residual_rms, strehl
 from ..core.validation import check_mask, check_positive
 from ..io.atomic import atomic_write_text
-from ..predictors.base import Predictor
+from ..predictors.base import BasePredictor, Predictor
 
 __all__ = ["ReplayResult", "ReplaySummary", "replay", "score"]
 
@@ -593,8 +593,7 @@ def replay(
     )
     # Supervisors and adaptive predictors report what they decided while predicting
     # (switches, handovers): info["decisions"][name].
-    hooks = {name: getattr(p, "replay_info", None) for name, p in predictors.items()}
-    decisions = {name: hook() for name, hook in hooks.items() if callable(hook)}
+    decisions = {n: p.replay_info() for n, p in predictors.items() if isinstance(p, BasePredictor)}
     if any(decisions.values()):
         result.info["decisions"] = {name: d for name, d in decisions.items() if d}
     return result

@@ -231,6 +231,19 @@ class BasePredictor:
         if getattr(self, "fitted_", False):
             self._reset()
 
+    def replay_info(self) -> dict[str, Any]:
+        """What :func:`lqgfourier.replay` reports of the last :meth:`predict`.
+
+        Predictors that decide along the run (a supervisor's switches, an adaptive
+        filter's handovers) override it; by default there is nothing to report.
+
+        Returns
+        -------
+        dict
+            Plain values for ``ReplayResult.info["decisions"]``; empty by default.
+        """
+        return {}
+
     def transfer_function(
         self, mode: ModeLike, *, grid: GridName = "screen"
     ) -> control.TransferFunction:
