@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 from _fault_log import cli_outcome, record, temporaries
 
@@ -117,6 +118,30 @@ def test_a_killed_simulate_removes_its_temporary_file(tmp_path: Path, name: str)
     outcome = record(3, "handled" if outcome == "unclear error" and clean else outcome, name)
     assert outcome == "handled", (child.returncode, err, leaked)
     assert not (folder.glob("*.json") and any(folder.glob("*.npy")))
+
+
+@pytest.mark.slow
+def test_sigterm_at_random_moments_always_ends_a_simulation_cleanly(tmp_path: Path) -> None:
+    # A signal can land anywhere, also in code that swallows its exception (a
+    # finaliser); seeded random delays spread the moment over the simulation's frames.
+    delays = np.random.default_rng(7).uniform(0.0, 1.5, size=6)
+    for i, delay in enumerate(delays):
+        cache = tmp_path / f"cache{i}"
+        child = _start(
+            ["simulate", "single-7", "--frames", "400000", "--n", "16", "-q", "-o", f"{i}.npy"],
+            cache,
+            tmp_path,
+        )
+        try:
+            _busy(child, cache / "atmosphere")
+            time.sleep(delay)
+            child.send_signal(signal.SIGTERM)
+            _, err = child.communicate(timeout=60)
+        finally:
+            child.kill()
+        leaked = temporaries(cache / "atmosphere", tmp_path)
+        assert (child.returncode, leaked) == (143, []), (delay, child.returncode, err)
+        assert len(err.strip().splitlines()) == 1, err
 
 
 @pytest.mark.slow

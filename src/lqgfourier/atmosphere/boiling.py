@@ -27,6 +27,7 @@ import scipy.fft
 
 from .. import io as lfio
 from ..core.data import Screens, circular_mask
+from ..core.interrupts import check_stop
 from ..core.validation import SeedLike, as_generator, check_int, check_positive
 from ..transforms.fourier import fft_position, mode_grid
 from .boiling_layer import BoilingLayer
@@ -238,6 +239,7 @@ def _generate_into(out: np.ndarray, run: _Run, rng: np.random.Generator, progres
                 noise *= noise_std
             for i in range(m):
                 t = start + i
+                check_stop()
                 if alone:
                     np.copyto(total[i], state[0])
                 else:

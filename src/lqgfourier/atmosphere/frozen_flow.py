@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import io as lfio
 from ..core.data import Screens, circular_mask
+from ..core.interrupts import check_stop
 from ..core.validation import SeedLike, as_generator, check_int, check_positive
 from ..io.atomic import _size
 from .cache import (
@@ -85,6 +86,7 @@ def _generate_into(
     # phase_for(1.0) is the achromatic screen 2 pi * OPD[m]; OPD in nm follows.
     to_nm = 1e9 / (2 * np.pi)
     for t in tqdm(range(out.shape[0]), desc=desc, unit="frame", disable=not progress):
+        check_stop()
         atmosphere.evolve_until(t * dt)
         out[t] = np.asarray(atmosphere.phase_for(1.0)).reshape(n, n) * to_nm
 

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterator, Sequence
 from typing import Any, NoReturn
 
+from ..core import interrupts
 from . import battle, replay, simulate, sweep, telemetry
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, PROG, Subcommand, Terminated
 
@@ -199,33 +200,42 @@ EXIT_BROKEN_PIPE = 128 + 13
 
 @contextlib.contextmanager
 def _signals_as_exceptions() -> Iterator[None]:
-    """Turn SIGTERM and SIGHUP into :class:`Terminated` while a command runs.
+    """Turn SIGTERM and SIGHUP into :class:`Terminated`, and SIGINT into
+    ``KeyboardInterrupt``, while a command runs.
 
-    Python's default for them ends the process at once: no ``finally`` block runs, so a
-    killed simulation left its temporary file in the cache and a killed sweep its worker
-    processes. The first signal raises; later ones are ignored so that the cleanup it
-    starts can finish (SIGKILL still ends everything).
+    Python's default for SIGTERM and SIGHUP ends the process at once: no ``finally``
+    block runs, so a killed simulation left its temporary file in the cache and a killed
+    sweep its worker processes. The first signal raises and is recorded
+    (:mod:`lqgfourier.core.interrupts`), so that a long loop raises it again if the first
+    raise was swallowed; later signals are ignored so that the cleanup it starts can
+    finish (SIGKILL still ends everything). A SIGINT that the process inherited as
+    ignored stays ignored.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    received: list[int] = []
 
     def handler(signum: int, frame: Any) -> None:
-        if received:
+        if interrupts.stop_requested() is not None:
             return
-        received.append(signum)
-        raise Terminated(signum)
+        # Recorded as well as raised: if the raise lands in code that swallows it (a
+        # finaliser), the next check_stop of a long loop raises it again.
+        interrupts.request_stop(signum)
+        interrupts.check_stop()
 
     previous = {}
-    for name in ("SIGTERM", "SIGHUP"):
+    for name in ("SIGTERM", "SIGHUP", "SIGINT"):
         number = getattr(signal, name, None)
-        if number is not None:
-            with contextlib.suppress(ValueError, OSError):
-                previous[number] = signal.signal(number, handler)
+        if number is None:
+            continue
+        if number == signal.SIGINT and signal.getsignal(number) is not signal.default_int_handler:
+            continue  # ignored (a background job) or the caller's own handler: leave it
+        with contextlib.suppress(ValueError, OSError):
+            previous[number] = signal.signal(number, handler)
     try:
         yield
     finally:
+        interrupts.clear_stop()
         for number, old in previous.items():
             with contextlib.suppress(ValueError, OSError, TypeError):
                 signal.signal(number, old)

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.interrupts import Terminated
+
 __all__ = ["EXIT_INTERRUPTED", "EXIT_USAGE", "Subcommand", "Terminated", "UsageError"]
 
 
@@ -34,23 +36,6 @@ EXIT_INTERRUPTED = 130
 
 class UsageError(ValueError):
     """A user error found by the CLI itself (reported like a bad argument)."""
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that cleanup code runs.
-
-    A subclass of ``KeyboardInterrupt``: whatever cleans up after Ctrl-C (temporary
-    files, a sweep's worker processes) cleans up after a kill as well.
-
-    Parameters
-    ----------
-    signum : int
-        The signal received.
-    """
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import atmosphere
 from ..core.data import Screens
+from ..core.interrupts import check_stop
 from ..core.validation import check_int
 from ..evaluation.contrast import ContrastCurve, contrast_curves
 from ..evaluation.open_loop import ReplayResult, replay
@@ -408,6 +409,7 @@ def _run_atmosphere(
     fit_seconds: dict[str, float] = {}
     errors: dict[str, str] = {}
     for label, predictor in predictors.items():
+        check_stop()
         # Each predictor trains on the frames just before the test set.
         n_use = min(n_train, wanted.get(label, sizes.n_train_pfc))
         log(f"[{name}] fitting {label} on {n_use} frames")
@@ -426,6 +428,7 @@ def _run_atmosphere(
     replay_seconds: dict[str, float] = {}
     results: dict[str, ReplayResult] = {}
     for label, predictor in fitted.items():
+        check_stop()
         clock = time.perf_counter()
         results[label] = replay(
             {label: predictor},

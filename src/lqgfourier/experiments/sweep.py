@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.interrupts import check_stop
 from ..io.atomic import _pid_alive, _with_path, atomic_write_text
 from .run import run_one, simulate_truth
 from .spec import _META, RunSpec, row_columns
@@ -413,6 +414,7 @@ def run_sweep(
             else:
                 stream = _dask(todo, scheduler, dask_local, cache)
             for row in stream:
+                check_stop()
                 if row is None:
                     lost += 1
                     continue
