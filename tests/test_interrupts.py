@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -84,3 +86,29 @@ def test_an_ignored_sigint_stays_ignored():
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_signal_during_an_import_waits_for_the_import_to_finish(tmp_path, monkeypatch):
+    # An extension module interrupted while it initialises turns the signal into an
+    # ImportError; a pure-Python module shows the same timing: the raise must wait.
+    (tmp_path / "slow_module_for_signals.py").write_text(
+        "import os, signal\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "total = sum(range(200_000))\n"
+        "COMPLETE = True\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with _signals_as_exceptions(), pytest.raises(interrupts.Terminated):
+        import slow_module_for_signals  # noqa: F401
+
+        for _ in range(100):  # the deferred raise lands here, after the import
+            time.sleep(0.05)
+    module = sys.modules.pop("slow_module_for_signals")
+    assert module.COMPLETE
+
+
+def test_an_exception_after_a_signal_is_reported_as_the_termination():
+    with pytest.raises(interrupts.Terminated) as stop, _signals_as_exceptions():
+        _swallowed(signal.SIGTERM)
+        raise ValueError("what a library made of the signal")
+    assert isinstance(stop.value.__cause__, ValueError)

@@ -206,39 +206,81 @@ def _signals_as_exceptions() -> Iterator[None]:
     Python's default for SIGTERM and SIGHUP ends the process at once: no ``finally``
     block runs, so a killed simulation left its temporary file in the cache and a killed
     sweep its worker processes. The first signal raises and is recorded
-    (:mod:`lqgfourier.core.interrupts`), so that a long loop raises it again if the first
-    raise was swallowed; later signals are ignored so that the cleanup it starts can
-    finish (SIGKILL still ends everything). A SIGINT that the process inherited as
-    ignored stays ignored.
+    (:mod:`lqgfourier.core.interrupts`); later signals are ignored so that the cleanup it
+    starts can finish (SIGKILL still ends everything). A SIGINT that the process
+    inherited as ignored stays ignored.
+
+    Where an exception cannot be raised safely, the raise waits: inside an import (an
+    extension module interrupted while it initialises turns the signal into an
+    ``ImportError`` and leaves the interpreter unable to shut down cleanly) or a
+    finaliser (which swallows it), it is retried every few milliseconds. Should it still
+    be swallowed, the long loops raise it again (:func:`~lqgfourier.core.interrupts.
+    check_stop`), and any other exception that escapes after the signal is reported as
+    the termination it most likely is.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    raised: list[bool] = []
+
+    def deliver(frame: Any) -> None:
+        if raised:
+            return
+        if _raising_is_unsafe(frame) and hasattr(signal, "setitimer"):
+            signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+            return
+        raised.append(True)
+        interrupts.check_stop()
 
     def handler(signum: int, frame: Any) -> None:
         if interrupts.stop_requested() is not None:
             return
-        # Recorded as well as raised: if the raise lands in code that swallows it (a
-        # finaliser), the next check_stop of a long loop raises it again.
         interrupts.request_stop(signum)
-        interrupts.check_stop()
+        deliver(frame)
+
+    def retry(signum: int, frame: Any) -> None:
+        deliver(frame)
 
     previous = {}
-    for name in ("SIGTERM", "SIGHUP", "SIGINT"):
+    for name in ("SIGTERM", "SIGHUP", "SIGINT", "SIGALRM"):
         number = getattr(signal, name, None)
         if number is None:
             continue
         if number == signal.SIGINT and signal.getsignal(number) is not signal.default_int_handler:
             continue  # ignored (a background job) or the caller's own handler: leave it
         with contextlib.suppress(ValueError, OSError):
-            previous[number] = signal.signal(number, handler)
+            previous[number] = signal.signal(number, retry if name == "SIGALRM" else handler)
     try:
         yield
+    except Exception as error:
+        signum = interrupts.stop_requested()
+        if signum is None:
+            raise
+        # E.g. the ImportError an interrupted extension module makes of the signal.
+        stop = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+        raise stop from error
     finally:
+        if hasattr(signal, "setitimer"):
+            signal.setitimer(signal.ITIMER_REAL, 0)
         interrupts.clear_stop()
         for number, old in previous.items():
             with contextlib.suppress(ValueError, OSError, TypeError):
                 signal.signal(number, old)
+
+
+# How long a signal's exception waits before it is tried again, while raising is unsafe.
+_RETRY_S = 0.005
+
+
+def _raising_is_unsafe(frame: Any) -> bool:
+    """Whether ``frame`` (the main thread's, as a signal handler sees it) is inside an
+    import or a finaliser, where an exception would be mangled or swallowed."""
+    while frame is not None:
+        code = frame.f_code
+        if code.co_filename.startswith("<frozen importlib") or code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _exit_code(code: object) -> int:
