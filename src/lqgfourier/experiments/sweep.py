@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io as _io
 import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,8 +16,9 @@ from typing import Any
 import numpy as np
 
 from ..core.interrupts import check_stop
-from ..io.atomic import _pid_alive, _with_path, atomic_write_text
-from .run import run_one, simulate_truth
+from ..io.atomic import _with_path, atomic_write_text
+from .executors import dask_rows, process_pool_rows
+from .run import run_one
 from .spec import _META, RunSpec, row_columns
 from .sweep_config import SweepConfig, load_sweep_config
 
@@ -276,21 +275,6 @@ def _predictor_names(rows: Iterable[Mapping[str, Any]]) -> list[str]:
     return list(names)
 
 
-def _warm(spec: RunSpec, cache: bool) -> None:
-    """Simulate a run's atmosphere into the cache, so that its runs do not race to."""
-    try:
-        simulate_truth(spec, cache=cache)
-    except Exception:  # the run itself records the error
-        return
-
-
-def _unique_atmospheres(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    seen: dict[tuple[Any, ...], RunSpec] = {}
-    for spec in specs:
-        seen.setdefault(spec.simulation_key(), spec)
-    return list(seen.values())
-
-
 def run_sweep(
     config: SweepConfig | Sequence[RunSpec] | str | os.PathLike[str],
     *,
@@ -410,9 +394,9 @@ def run_sweep(
                 stream = (run_one(s, cache=cache) for s in todo)
             elif executor == "process":
                 workers = n_workers or os.cpu_count() or 1
-                stream = _process_pool(todo, min(workers, len(todo)), cache)
+                stream = process_pool_rows(todo, min(workers, len(todo)), cache)
             else:
-                stream = _dask(todo, scheduler, dask_local, cache)
+                stream = dask_rows(todo, scheduler, dask_local, cache)
             for row in stream:
                 check_stop()
                 if row is None:
@@ -443,159 +427,3 @@ def run_sweep(
         n_lost=lost,
         plot_x=plot_x,
     )
-
-
-def _process_pool(
-    todo: Sequence[RunSpec], n_workers: int, cache: bool
-) -> Generator[dict[str, Any] | None, None, None]:
-    from concurrent.futures import ProcessPoolExecutor, as_completed, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    pool = ProcessPoolExecutor(
-        max_workers=n_workers, initializer=_worker_setup, initargs=(os.getpid(),)
-    )
-    try:
-        if cache:
-            wait([pool.submit(_busy, _warm, s, cache) for s in _unique_atmospheres(todo)])
-        futures = [pool.submit(_busy, run_one, spec, cache=cache) for spec in todo]
-        for future in as_completed(futures):
-            try:
-                yield future.result()
-            except BrokenProcessPool:
-                yield None  # the worker died (killed, out of memory): no row, rerun later
-    except BaseException:
-        # Ctrl-C, SIGTERM (the CLI turns it into an exception) or an error here: cancel
-        # what has not started and end the running workers; the rows written stay.
-        _end_pool(pool)
-        raise
-    pool.shutdown(wait=True)
-
-
-# How often a pool worker checks that the sweep that started it is still there, and how
-# long it gives its run to clean up (temporary files) once told to stop.
-_PARENT_POLL_S = 0.5
-_GRACE_S = 2.0
-
-
-def _worker_setup(parent_pid: int) -> None:
-    """Initialise a pool worker: leave Ctrl-C to the parent, die with the parent.
-
-    SIGTERM (sent by the parent as it ends the pool) and the parent's death (even by
-    SIGKILL, which leaves it no say) both raise ``KeyboardInterrupt`` in the worker's
-    run, so that its ``finally`` blocks remove the temporary files it was writing; the
-    worker process exits a moment later whatever the run does.
-    """
-    import _thread
-    import signal
-    import threading
-    import time
-
-    # Ctrl-C reaches the whole process group; the parent cancels the runs and ends the
-    # workers, which must not print a traceback each.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    stopping = threading.Event()
-
-    def on_term(signum: int, frame: Any) -> None:
-        if stopping.is_set():
-            return
-        stopping.set()
-        if not _BUSY:
-            os._exit(128 + signum)  # waiting for work: nothing to clean up, no traceback
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_term)
-    first_parent = os.getppid()
-
-    def watch() -> None:
-        while not stopping.wait(_PARENT_POLL_S):
-            if os.getppid() != first_parent or not _pid_alive(parent_pid):
-                _thread.interrupt_main(signal.SIGTERM)  # runs on_term in the main thread
-                break
-        time.sleep(_GRACE_S)
-        os._exit(128 + signal.SIGTERM)
-
-    threading.Thread(target=watch, name="lqgfourier-parent-watch", daemon=True).start()
-
-
-_BUSY = False  # in a pool worker: whether a run is in progress
-
-
-def _busy(function: Any, *args: Any, **kwargs: Any) -> Any:
-    """Call ``function`` in a pool worker, marked busy (see :func:`_worker_setup`)."""
-    global _BUSY
-    _BUSY = True
-    try:
-        return function(*args, **kwargs)
-    finally:
-        _BUSY = False
-
-
-def _end_pool(pool: Any) -> None:
-    """Cancel the pending runs of a process pool and end its running workers now."""
-    workers = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for worker in workers:
-        with contextlib.suppress(Exception):
-            worker.terminate()
-    for worker in workers:
-        with contextlib.suppress(Exception):
-            worker.join(timeout=5)
-            if worker.is_alive():
-                worker.kill()
-
-
-def _dask(
-    todo: Sequence[RunSpec], scheduler: str | None, dask_local: int | None, cache: bool
-) -> Generator[dict[str, Any] | None, None, None]:
-    try:
-        from distributed import Client, LocalCluster, as_completed, wait
-    except ImportError:
-        raise ImportError(
-            "the Dask executor needs dask.distributed: pip install 'lqgfourier[dask]' "
-            "(or run the sweep on the local process pool)"
-        ) from None
-    import logging
-
-    scratch = None
-    cluster = None
-    if scheduler is not None:
-        client = Client(scheduler)
-    else:
-        import dask
-
-        scratch = tempfile.TemporaryDirectory(prefix="lqgfourier-dask-")
-        # Dask writes dask-scratch-space under the working folder by default (workers
-        # and scheduler alike): keep it in a temporary folder.
-        with dask.config.set({"temporary-directory": scratch.name}):
-            cluster = LocalCluster(
-                n_workers=int(dask_local or 1),
-                threads_per_worker=1,
-                processes=True,
-                local_directory=scratch.name,
-                dashboard_address=None,
-                # A run's errors reach us through its future; the workers' own ERROR logs
-                # are shutdown races (a heartbeat to a scheduler that has just gone)
-                # that would print tracebacks after a clean SIGTERM.
-                silence_logs=logging.CRITICAL,
-            )
-        client = Client(cluster)
-    futures = []
-    try:
-        if cache:
-            warm = [client.submit(_warm, s, cache, pure=False) for s in _unique_atmospheres(todo)]
-            wait(warm)
-        futures = [client.submit(run_one, spec, cache=cache, pure=False) for spec in todo]
-        for future in as_completed(futures):
-            if future.status == "finished":
-                yield future.result()
-            else:  # the worker died or the task was cancelled: no row, rerun later
-                yield None
-    except BaseException:
-        client.cancel(futures)
-        raise
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-        if scratch is not None:
-            scratch.cleanup()
