@@ -6,6 +6,8 @@ Usage::
     python benchmarks/bench_scale.py                          # standalone, every size
     python benchmarks/bench_scale.py --sizes 16 32 --predictors pfc integrator
     python benchmarks/bench_scale.py --quick                  # 16 and 32 only, few frames
+    python benchmarks/bench_scale.py --sizes 128 --predictors pfc --n-train 10000
+    python benchmarks/bench_scale.py --sizes 128 --predictors pfc --blas-threads 1
 
 On grids of 16, 32, 48, 64, 96 and 128 pixels across the 8 m pupil (hcipy screens of
 ``simulate("single-14", n=N, seed=1)``, lag 2), each predictor is fitted in a fresh
@@ -17,6 +19,11 @@ pages of the memory-mapped screens are not counted; ``ru_maxrss`` is recorded to
 edge handling, the local EOF ``r = 2`` and the global EOF with its default low-rank filter
 (only up to :data:`GLOBAL_MAX_SIZE`, beyond which its Gram matrix of ``(3 N^2)^2`` float64
 no longer fits beside the other jobs of a shared machine: 6.1 GB at 96).
+
+``--blas-threads 1`` runs the workers with ``OPENBLAS_NUM_THREADS=1`` (and the OpenMP and
+MKL equivalents); the row records it, and a row is kept per predictor, size, training
+frames and thread setting. On a shared machine, small multi-threaded LAPACK calls (the
+batched eigendecompositions of the fits) wait for busy cores, which that setting avoids.
 
 Each size's screens are simulated once (and cached); the generation time per frame is the
 ``simulate`` curve. Results go to ``benchmarks/results/scale.json`` as they come, merged
@@ -84,6 +91,14 @@ def screens(size: int, n_train: int, n_test: int) -> lf.Screens:
     )
 
 
+def _cache_files() -> set[str]:
+    """Names of the cached screen files (a new one means ``simulate`` really ran)."""
+    folder = lf.atmosphere.cache_dir()
+    if not folder.is_dir():
+        return set()
+    return {p.name for p in folder.glob("screens-*.npy")}
+
+
 def _anon_kb() -> int:
     with open("/proc/self/status") as f:
         for line in f:
@@ -109,9 +124,10 @@ def _worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, Any]:
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
     load_before = os.getloadavg()[0]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     predictor.fit(train)
     fit_s = time.perf_counter() - start
+    fit_cpu_s = time.process_time() - cpu
     done.set()
     sampler.join()
     peak[0] = max(peak[0], _anon_kb())
@@ -120,7 +136,7 @@ def _worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, Any]:
     predictor.predict(test)
     predict_s = time.perf_counter() - start
     frames = np.array(test.phase[: N_STEP_WARM + N_STEPS])
-    steps, _ = time_steps(predictor, frames, n_warm=N_STEP_WARM, n_steps=N_STEPS)
+    steps, cpu = time_steps(predictor, frames, n_warm=N_STEP_WARM, n_steps=N_STEPS)
     row = {
         "predictor": name,
         "size": size,
@@ -133,15 +149,27 @@ def _worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, Any]:
         "predict_frames_per_s": n_test / predict_s,
         "step_p50_us": float(np.percentile(steps, 50) / 1e3),
         "step_p99_us": float(np.percentile(steps, 99) / 1e3),
+        "step_cpu_p50_us": float(np.percentile(cpu, 50) / 1e3),
+        "step_cpu_p99_us": float(np.percentile(cpu, 99) / 1e3),
         "load_before": round(load_before, 2),
         "load_after": round(os.getloadavg()[0], 2),
     }
     if getattr(predictor, "rank_", None) is not None:
         row["rank"] = int(predictor.rank_)
+    row["blas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    row["fit_cpu_s"] = fit_cpu_s
     return row
 
 
-def _run_worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, Any]:
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _run_worker(
+    name: str, size: int, n_train: int, n_test: int, *, blas_threads: int | None = None
+) -> dict[str, Any]:
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    if blas_threads is not None:
+        env |= dict.fromkeys(THREAD_VARIABLES, str(blas_threads))
     out = subprocess.run(
         [
             sys.executable,
@@ -154,9 +182,16 @@ def _run_worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, An
         ],
         capture_output=True,
         text=True,
+        env=env,
     )
     if out.returncode != 0:
-        return {"predictor": name, "size": size, "error": out.stderr.strip().splitlines()[-1]}
+        return {
+            "predictor": name,
+            "size": size,
+            "n_train": n_train,
+            "blas_threads": "default" if blas_threads is None else str(blas_threads),
+            "error": out.stderr.strip().splitlines()[-1],
+        }
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -176,9 +211,12 @@ def _save(path: Path, data: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
+def _key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return (row["predictor"], row["size"], row.get("n_train"), row.get("blas_threads", "default"))
+
+
 def _replace(rows: list[dict[str, Any]], row: dict[str, Any]) -> None:
-    key = (row["predictor"], row["size"])
-    rows[:] = [r for r in rows if (r["predictor"], r["size"]) != key] + [row]
+    rows[:] = [r for r in rows if _key(r) != _key(row)] + [row]
 
 
 def measure(
@@ -188,6 +226,7 @@ def measure(
     n_train: int = N_TRAIN,
     n_test: int = N_TEST,
     out: Path | None = OUT,
+    blas_threads: int | None = None,
     log=print,
 ) -> dict[str, Any]:
     """Measure the curves on ``sizes``; merge them into ``out`` after every subprocess."""
@@ -195,10 +234,11 @@ def measure(
     for size in sizes:
         start = time.perf_counter()
         load = os.getloadavg()[0]
+        cached = _cache_files()
         screens(size, n_train, n_test)  # simulated once here, a cache hit in the workers
         elapsed = time.perf_counter() - start
         log(f"scale: simulated {size}x{size} x {n_train + n_test} frames in {elapsed:.0f} s")
-        if elapsed > 1.0:  # a cache hit measures nothing
+        if _cache_files() != cached:  # a cache hit measures nothing
             _replace(
                 data["rows"],
                 {
@@ -213,7 +253,7 @@ def measure(
             if name == "eof global low-rank" and size > GLOBAL_MAX_SIZE:
                 continue
             log(f"scale: {name} at {size}x{size} ...")
-            row = _run_worker(name, size, n_train, n_test)
+            row = _run_worker(name, size, n_train, n_test, blas_threads=blas_threads)
             log(f"scale: {row}")
             _replace(data["rows"], row)
             if out is not None:
@@ -241,15 +281,23 @@ def results(data: dict[str, Any]) -> list[BenchResult]:
                                    detail=f"failed: {row['error']}"))  # fmt: skip
             continue
         rank = f", rank {row['rank']}" if "rank" in row else ""
+        threads = row.get("blas_threads", "default")
+        threads = "" if threads == "default" else f", {threads} BLAS thread(s)"
         out.append(
             BenchResult(
-                f"{row['predictor']} fit, {n}x{n}",
+                f"{row['predictor']} fit, {n}x{n}{threads}",
                 row["fit_s"],
                 "s",
                 detail=f"{row['n_train']} training frames{rank}; peak memory "
                 f"{row['fit_peak_anon_gb']:.2f} GB; predict "
                 f"{row['predict_frames_per_s']:.0f} frames/s; step p50 "
-                f"{row['step_p50_us']:.0f} us, p99 {row['step_p99_us']:.0f} us; load "
+                f"{row['step_p50_us']:.0f} us, p99 {row['step_p99_us']:.0f} us"
+                + (
+                    f" (CPU p50 {row['step_cpu_p50_us']:.0f}, p99 {row['step_cpu_p99_us']:.0f} us)"
+                    if "step_cpu_p50_us" in row
+                    else ""
+                )
+                + "; load "
                 f"{row['load_before']}",
             )
         )
@@ -269,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
     parser.add_argument("--predictors", nargs="*", default=list(PREDICTORS), choices=PREDICTORS)
     parser.add_argument("--n-train", type=int, default=N_TRAIN)
+    parser.add_argument("--blas-threads", type=int, help="BLAS/OpenMP threads of the workers")
     parser.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -279,7 +328,15 @@ def main(argv: list[str] | None = None) -> int:
         rows = collect(quick=True)
     else:
         log = lambda message: print(message, file=sys.stderr)  # noqa: E731
-        rows = results(measure(args.sizes, args.predictors, n_train=args.n_train, log=log))
+        rows = results(
+            measure(
+                args.sizes,
+                args.predictors,
+                n_train=args.n_train,
+                blas_threads=args.blas_threads,
+                log=log,
+            )
+        )
     for r in rows:
         print(f"{r.name}: {r.value:.4g} {r.unit} | {r.detail}")
     return 0

@@ -167,3 +167,92 @@ def test_oracle_prediction_improves_with_edge_handling() -> None:
     # Synthetic seeds give 0.30-0.60 for the masked FFT and 0.09-0.12 with the extension.
     assert 0.25 < ratios["masked"] < 0.8
     assert ratios["harmonic"] < 0.5 * ratios["masked"]
+
+
+def _dense_weights(pupil: np.ndarray, size: int, method: str) -> np.ndarray:
+    """The extension's map ``phi_S -> (rho_B, c)`` as the dense matrix of its definition.
+
+    The system of the theory page, assembled on every pupil column with numpy alone: the
+    periodic Green's function from the stencil's symbol, the boundary conditions
+    ``u_B = phi_B`` and the zero-sum sources, solved once for all columns.
+    """
+    n = pupil.shape[0]
+    lap = [(0, 0, -4.0), (1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0)]
+    stencil: dict[tuple[int, int], float] = {}
+    if method == "harmonic":
+        stencil = {(dy, dx): w for dy, dx, w in lap}
+    else:
+        for y1, x1, w1 in lap:
+            for y2, x2, w2 in lap:
+                stencil[(y1 + y2, x1 + x2)] = stencil.get((y1 + y2, x1 + x2), 0.0) + w1 * w2
+    ky = 2 * np.pi * np.fft.fftfreq(size)[:, None]
+    kx = 2 * np.pi * np.fft.fftfreq(size)[None, :]
+    sigma = 2 * np.cos(kx) + 2 * np.cos(ky) - 4.0
+    sigma = sigma if method == "harmonic" else sigma**2
+    inverse = np.zeros_like(sigma)
+    inverse.flat[1:] = 1.0 / sigma.flat[1:]
+    green = np.fft.ifft2(inverse).real
+    ys, xs = np.nonzero(pupil)
+    index = -np.ones(pupil.shape, dtype=int)
+    index[ys, xs] = np.arange(ys.size)
+    inside = np.array(
+        [
+            all(
+                0 <= y + dy < n and 0 <= x + dx < n and pupil[y + dy, x + dx] for dy, dx in stencil
+            )
+            for y, x in zip(ys, xs, strict=True)
+        ]
+    )
+    band, interior = np.flatnonzero(~inside), np.flatnonzero(inside)
+    lop = np.zeros((interior.size, ys.size))
+    for row, q in enumerate(interior):
+        for (dy, dx), w in stencil.items():
+            lop[row, index[ys[q] + dy, xs[q] + dx]] += w
+
+    def g(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return green[(ys[a][:, None] - ys[b][None]) % size, (xs[a][:, None] - xs[b][None]) % size]
+
+    system = np.zeros((band.size + 1, band.size + 1))
+    system[:-1, :-1] = g(band, band)
+    system[:-1, -1] = system[-1, :-1] = 1.0
+    rhs = np.zeros((band.size + 1, ys.size))
+    rhs[np.arange(band.size), band] = 1.0
+    rhs[:-1] -= g(band, interior) @ lop
+    rhs[-1] = -lop.sum(axis=0)
+    return np.linalg.solve(system, rhs)
+
+
+def _annulus(n: int) -> np.ndarray:
+    # A central obstruction adds an inner edge; an odd n puts no pixel edge on the centre.
+    return lf.circular_mask(n, 1.0, grid_diameter_m=1.0) & ~lf.circular_mask(
+        n, 0.3, grid_diameter_m=1.0
+    )
+
+
+@pytest.mark.parametrize("method", ["harmonic", "biharmonic"])
+@pytest.mark.parametrize("pupil", [_pupil(20), _annulus(23)], ids=["disc", "annulus"])
+def test_edge_sources_equal_the_dense_map(method: str, pupil: np.ndarray) -> None:
+    # The transform keeps only the columns of the map on the ring around the band (the
+    # rest are exactly a constant shift); the dense definition checks every column.
+    tr = edge_transform(pupil, diameter=2.0, method=method)
+    dense = _dense_weights(pupil, tr.size, method)
+    phase = np.random.default_rng(7).normal(size=(5, *pupil.shape)) * 100.0
+    expected = phase[:, pupil] @ dense.T
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(tr.edge_sources(phase), expected, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(tr.edge_sources(phase[2]), expected[2], rtol=0, atol=1e-10 * scale)
+    assert tr._weights.shape[1] < pupil.sum()  # the compact map reads fewer pixels
+
+
+def test_single_frame_sources_in_row_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Single frames use row blocks small enough for BLAS to keep on one thread; force
+    # several blocks on a small grid and compare with the one-product block path.
+    import lqgfourier.transforms.edge as edge_module
+
+    pupil = _pupil(24)
+    tr = edge_transform(pupil, diameter=2.0, method="biharmonic")
+    phase = np.random.default_rng(8).normal(size=(2, 24, 24))
+    monkeypatch.setattr(edge_module, "_MATVEC_ELEMENTS", 3 * tr._weights.shape[1] + 1)
+    np.testing.assert_allclose(
+        tr.edge_sources(phase[1]), tr.edge_sources(phase)[1], rtol=1e-12, atol=1e-9
+    )

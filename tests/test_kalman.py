@@ -71,6 +71,21 @@ def test_run_continues_across_calls() -> None:
     np.testing.assert_allclose(np.vstack(chunks), whole, rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("dtype", [np.complex64, np.complex128])
+def test_single_frames_equal_blocks_exactly(dtype: type) -> None:
+    # advance() has a separate path for one frame (step's hot loop); it must take the
+    # block path's operations in the same order, so the two agree to the last bit, and
+    # leave the same state behind.
+    models = _models(10)
+    y = _series(11, 200, len(models))
+    scale = np.linspace(0.5, 2.0, len(models))
+    bank = kalman.filter_bank(models, lag=2)
+    one, block = bank.start(scale=scale, dtype=dtype), bank.start(scale=scale, dtype=dtype)
+    stepped = np.vstack([one.advance(y[t : t + 1]) for t in range(y.shape[0])])
+    np.testing.assert_array_equal(stepped, block.advance(y))
+    np.testing.assert_array_equal(one.state(), block.state())
+
+
 def test_scale_is_folded_into_the_filter() -> None:
     models = _models(6)
     y = _series(7, 200, len(models))

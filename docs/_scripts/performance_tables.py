@@ -100,7 +100,13 @@ def curves(rows: list[dict[str, Any]]) -> dict[tuple[str, str], tuple[list, list
     out: dict[tuple[str, str], tuple[list, list, int]] = {}
     for name in PREDICTORS:
         mine = sorted(
-            (r for r in rows if r["predictor"] == name and "error" not in r),
+            (
+                r
+                for r in rows
+                if r["predictor"] == name
+                and "error" not in r
+                and r.get("blas_threads", "default") == "default"
+            ),
             key=lambda r: r["size"],
         )
         frames = sorted({r.get("n_train", 0) for r in mine}, reverse=True)
@@ -165,17 +171,45 @@ def size_table(rows: list[dict[str, Any]]) -> str:
         n = r["size"]
         if r["predictor"] == "simulate":
             body.append(
-                ["simulate", f"{n}", f"{r['ms_per_frame']:.2f} ms/frame", "", "", "", "", ""]
+                [
+                    "simulate",
+                    f"{n}",
+                    f"{r['n_frames']}",
+                    "",
+                    f"{r['ms_per_frame']:.2f} ms/frame",
+                    "",
+                    "",
+                    "",
+                    "",
+                    "",
+                ]
             )
             continue
+        threads = r.get("blas_threads", "default")
         if "error" in r:
-            body.append([r["predictor"], f"{n}", f"failed: {r['error']}", "", "", "", "", ""])
+            body.append(
+                [
+                    r["predictor"],
+                    f"{n}",
+                    f"{r.get('n_train', '')}",
+                    threads,
+                    f"failed: {r['error']}",
+                    "",
+                    "",
+                    "",
+                    "",
+                    "",
+                ]
+            )
             continue
+        cpu = f" ({r['fit_cpu_s']:.0f} CPU)" if "fit_cpu_s" in r else ""
         body.append(
             [
                 r["predictor"] + (f" (rank {r['rank']})" if "rank" in r else ""),
                 f"{n}",
-                f"{r['fit_s']:.2f}",
+                f"{r['n_train']}",
+                threads,
+                f"{r['fit_s']:.2f}{cpu}",
                 f"{r['fit_peak_anon_gb']:.3f}",
                 f"{r['predict_frames_per_s']:.0f}",
                 f"{r['step_p50_us']:.0f}",
@@ -187,6 +221,8 @@ def size_table(rows: list[dict[str, Any]]) -> str:
         [
             "predictor",
             "N",
+            "frames",
+            "BLAS threads",
             "fit (s)",
             "fit peak memory (GB)",
             "predict (frames/s)",
@@ -195,7 +231,7 @@ def size_table(rows: list[dict[str, Any]]) -> str:
             "load",
         ],
         body,
-        "22 6 12 12 12 12 12 8",
+        "20 5 7 7 12 10 10 10 10 6",
     )
 
 
@@ -206,9 +242,13 @@ def latency_table(data: dict[str, Any]) -> str:
             s = row[label]
             target = row["target_p99_us"]
             met = "" if target is None else ("yes" if s["p99"] <= target else "**no**")
+            code = " (before)" if row.get("code") == "baseline" else ""
+            if s.get("steps", data["n_steps"]) != data["n_steps"]:
+                code += f", {s['steps']} steps"
             body.append(
                 [
-                    row["name"] + (f" (rank {row['rank']})" if "rank" in row else ""),
+                    row["name"] + code + (f" (rank {row['rank']})" if "rank" in row else ""),
+                    row.get("date_utc", data["date_utc"]),
                     label,
                     f"{s['p50']:.0f}",
                     f"{s['p99']:.0f}",
@@ -223,6 +263,7 @@ def latency_table(data: dict[str, Any]) -> str:
     return list_table(
         [
             "predictor",
+            "measured (UTC)",
             "threads",
             "p50 (us)",
             "p99 (us)",
@@ -234,7 +275,7 @@ def latency_table(data: dict[str, Any]) -> str:
             "load",
         ],
         body,
-        "20 12 8 8 8 8 12 10 10 6",
+        "18 10 10 7 7 7 7 11 10 9 5",
     )
 
 
@@ -295,8 +336,9 @@ def main() -> None:
     latency = json.loads((RESULTS / "latency.json").read_text())
     (OUT / "performance_latency.rst").write_text(
         HEADER
-        + f"Measured by ``python benchmarks/bench_latency.py`` on {latency['date_utc']} UTC "
-        f"({latency['machine']}): {latency['n_steps']} steps after {latency['n_warm']} at "
+        + "Measured by ``python benchmarks/bench_latency.py`` (each row at its own date, the "
+        f"file last written {latency['date_utc']} UTC; {latency['machine']}): "
+        f"{latency['n_steps']} steps after {latency['n_warm']} (unless the row says) at "
         f"{latency['size']} x {latency['size']}, {latency['profile']}, lag {latency['lag']}."
         "\n\n" + latency_table(latency)
     )

@@ -237,6 +237,15 @@ class FilterRun:
         self._block = max(4, min(256, _BLOCK_BYTES // (dtype.itemsize * max(1, rows.size))))
         self._drive = np.empty((self._block, rows.size), dtype=dtype)
         self._tmp = np.empty(rows.size, dtype=dtype)
+        self._slots = tuple(
+            zip(
+                bank._slot_size.tolist(),
+                self._bounds[:-1].tolist(),
+                self._bounds[1:].tolist(),
+                strict=True,
+            )
+        )
+        self._pred = np.empty(m, dtype=dtype)
 
     def advance(self, y: np.ndarray) -> np.ndarray:
         """Filter the next frames.
@@ -261,6 +270,8 @@ class FilterRun:
         m = bank.n_modes
         if y.ndim != 2 or y.shape[1] != m:
             raise ValueError(f"y must be (T, {m}), got shape {y.shape}")
+        if y.shape[0] == 1 and not bank._direct.size:
+            return self._advance_one(y[0])[None]
         out = np.empty(y.shape, dtype=self.dtype)
         if y.shape[0] == 0:
             return out
@@ -291,6 +302,24 @@ class FilterRun:
         self._z = z
         self._y_last = np.asarray(y[-1], dtype=complex)
         return out
+
+    def _advance_one(self, y: np.ndarray) -> np.ndarray:
+        """:meth:`advance` for one frame without direct modes: few, allocation-light ops."""
+        bank, z, drive, pred = self.bank, self._z, self._tmp, self._pred
+        self._y_last = np.array(y, dtype=complex)
+        y = y.astype(self.dtype, copy=False)
+        # z <- lambda z + b y, the measurement gathered onto the states (slot layout).
+        np.take(y, bank._rec_row, out=drive, mode="clip")  # clip: unbuffered
+        # Operand order as in the block path: numpy's complex SIMD product is not
+        # commutative to the last bit, and step() must equal predict() exactly.
+        np.multiply(drive, self._b, out=drive)
+        np.multiply(self._lam, z, out=z)
+        z += drive
+        np.take(y, bank._perm, out=pred, mode="clip")
+        np.multiply(pred, self._feed, out=pred)
+        for size, lo, hi in self._slots:
+            pred[:size] += z[lo:hi]
+        return np.take(pred, bank._inverse_perm)
 
     def state(self) -> np.ndarray:
         """The filtered state ``x(t|t)`` after the last frame, complex, shape (M, L).

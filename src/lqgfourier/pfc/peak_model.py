@@ -430,8 +430,7 @@ def _batch_lm(
     for the parameters ``p`` (len(rows), params) of those rows; ``frozen`` (rows, params)
     marks parameters held at their start. Rows that have converged (an accepted step
     smaller than 1e-6 or decreasing the cost by less than 1e-8 of itself, or a damping
-    beyond 1e6) drop out. Returns the parameters and a flag of
-    the rows that ended finite.
+    beyond 1e6) drop out. Returns the parameters and a flag of the rows that ended finite.
     """
     p = np.array(p0, dtype=float)
     rows, n_par = p.shape
@@ -466,7 +465,10 @@ def _batch_lm(
             # Frozen (all-zero) columns get a unit diagonal: their step is 0.
             damped += eye * (diag <= 0)[:, :, None]
             damped[~np.isfinite(damped).all(axis=(1, 2))] = eye
-            step = -np.linalg.solve(damped, grad[..., None])[..., 0]
+            try:
+                step = -np.linalg.solve(damped, grad[..., None])[..., 0]
+            except np.linalg.LinAlgError:  # one singular row fails all: least-norm steps
+                step = -(np.linalg.pinv(damped) @ grad[..., None])[..., 0]
         trial = p[active] + np.where(np.isfinite(step), step, 0.0)
         new_cost, new_resid, new_jac = cost_and_parts(trial, active)
         better = new_cost < cost[active]

@@ -35,6 +35,23 @@ EDGE_METHODS: tuple[str, ...] = ("harmonic", "biharmonic", "masked")
 _LAPLACE = ((0, 0, -4.0), (1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0))
 
 
+# OpenBLAS splits a matrix-vector product over its threads above a few 1e5 elements
+# (measured: 2.6e5 stays on one thread, 7.2e5 does not), and the split stalls for
+# milliseconds when the other core is busy; row blocks of this many elements do not split.
+_MATVEC_ELEMENTS = 1 << 17
+
+
+def _small_matvec(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """``matrix @ vector`` in row blocks that BLAS keeps on the calling thread."""
+    rows = max(1, _MATVEC_ELEMENTS // max(1, matrix.shape[1]))
+    if matrix.shape[0] <= rows:
+        return matrix @ vector
+    out = np.empty(matrix.shape[0], dtype=np.result_type(matrix, vector))
+    for start in range(0, matrix.shape[0], rows):
+        np.matmul(matrix[start : start + rows], vector, out=out[start : start + rows])
+    return out
+
+
 def _stencil(method: str) -> list[tuple[int, int, float]]:
     """Offsets ``(dy, dx, weight)`` of ``Delta`` or ``Delta^2`` (the Laplacian composed)."""
     if method == "harmonic":
@@ -83,7 +100,8 @@ class EdgeTransform:
     _pupil_flat: np.ndarray = field(repr=False)
     _band: np.ndarray = field(repr=False)  # flat indices of B
     dtype: np.dtype
-    _weights: np.ndarray = field(repr=False)  # W, C-contiguous, shape (|B| + 1, |S|)
+    _ring: np.ndarray = field(repr=False)  # flat indices of R, the pixels W reads
+    _weights: np.ndarray = field(repr=False)  # W on R less the mean's 1/P^2, (|B| + 1, |R|)
     _weights_t: np.ndarray = field(repr=False)  # W^T, C-contiguous (a transposed view is slow)
     _inv_symbol: np.ndarray = field(repr=False)  # 1 / sigma, 0 at DC, rfft2 layout
     _stencil: tuple[tuple[int, int, float], ...] = field(repr=False)
@@ -169,11 +187,12 @@ class EdgeTransform:
     def edge_sources(self, phase: np.ndarray) -> np.ndarray:
         """The unknowns of the extension, ``(rho_B, c) = W phi_S`` for every frame.
 
-        :meth:`forward` computes them itself; a caller transforming many frames in small
-        chunks can compute them once for a large block (one matrix product) and pass them
-        in: multi-threaded BLAS products of this size stall under load, and large blocks
-        amortise the stalls (single frames use a matrix-vector product that stays on one
-        thread).
+        ``W`` reads only the ring of pupil pixels within stencil reach of the band (and
+        the pupil sum, for the mean). :meth:`forward` computes them itself; a caller
+        transforming many frames in small chunks can compute them once for a large block
+        (one matrix product) and pass them in: multi-threaded BLAS products stall under
+        load, and large blocks amortise the stalls (single frames use row blocks that BLAS
+        keeps on the calling thread).
 
         Parameters
         ----------
@@ -191,10 +210,15 @@ class EdgeTransform:
             If the frames are not ``(n, n)``.
         """
         phase, single = self._frames(phase)
-        values = phase.reshape(phase.shape[0], -1)[:, self._pupil_flat]
+        flat = phase.reshape(phase.shape[0], -1)
+        total = flat[:, self._pupil_flat].sum(axis=1)
         if single:
-            return self._weights @ values[0]
-        return values @ self._weights_t
+            out = _small_matvec(self._weights, flat[0, self._ring])
+            out[-1] += total[0] / self.size**2
+            return out
+        out = flat[:, self._ring] @ self._weights_t
+        out[:, -1] += total / self.size**2
+        return out
 
     def forward(
         self,
@@ -239,14 +263,24 @@ class EdgeTransform:
             band_and_mean = np.asarray(sources)
         band_and_mean = band_and_mean.reshape(phase.shape[0], -1)
         n, reach = self.n, self._reach
-        # Lop phi on the interior: every stencil neighbour is a pupil pixel there, and
-        # interior pixels lie at least `reach` pixels from the screen edge.
-        rho = np.zeros_like(phase)
-        inner = rho[:, reach : n - reach, reach : n - reach]
+        # Lop phi on the interior, on the flattened frames (contiguous slices are faster):
+        # interior pixels lie at least `reach` pixels from the screen edge, so the shifted
+        # slices stay in range and only pixels outside I (masked next) read wrapped rows.
+        flat = phase.reshape(phase.shape[0], -1)
+        rho = np.zeros_like(flat)
+        lo = reach * n + reach
+        inner = rho[:, lo : n * n - lo]
+        term = np.empty_like(inner)
         for dy, dx, w in self._stencil:
-            inner += w * phase[:, reach + dy : n - reach + dy, reach + dx : n - reach + dx]
-        rho *= self._interior_mask
-        rho.reshape(phase.shape[0], -1)[:, self._band] = band_and_mean[:, :-1]
+            shift = dy * n + dx
+            shifted = flat[:, lo + shift : n * n - lo + shift]
+            if w == 1.0:
+                inner += shifted
+            else:
+                inner += np.multiply(shifted, w, out=term)
+        rho *= self._interior_mask.reshape(-1)
+        rho[:, self._band] = band_and_mean[:, :-1]
+        rho = rho.reshape(phase.shape)
         # rho vanishes outside the n x n block: transform its n rows along x, then the
         # padded columns along y (half the row transforms of a padded rfft2).
         out = scipy.fft.rfft(rho, n=self.size, axis=-1, workers=workers)
@@ -377,9 +411,10 @@ def edge_transform(
             pixel_scale_m=pixel,
             _pupil_flat=pupil_flat,
             _band=np.zeros(0, dtype=int),
+            _ring=np.zeros(0, dtype=int),
             dtype=dtype,
-            _weights=np.zeros((0, pupil_flat.size), dtype=dtype),
-            _weights_t=np.zeros((pupil_flat.size, 0), dtype=dtype),
+            _weights=np.zeros((0, 0), dtype=dtype),
+            _weights_t=np.zeros((0, 0), dtype=dtype),
             _inv_symbol=np.ones((n, n // 2 + 1), dtype=dtype),
             _stencil=(),
             _interior_mask=pupil.astype(dtype),
@@ -422,19 +457,39 @@ def edge_transform(
     system[:n_band, n_band] = 1.0
     system[n_band, :n_band] = 1.0
 
-    # Right-hand side as a linear map of the pupil values phi_S:
-    # [phi_B - G_BI Lop_I phi_S ; -1^T Lop_I phi_S].
+    # The band sources depend on the pupil values of the ring R alone (B and the pupil
+    # pixels within stencil reach of it). For a pixel j outside R, every stencil
+    # neighbour of j is interior, so column j of G_BI Lop_I is (Lop G)(b - j) = -1/P^2
+    # (G is the zero-mean Green's function) and column j of the right-hand side below is
+    # [1/P^2 ... ; 0], solved by [0 ... ; 1/P^2]: no source, a constant 1/P^2 on the
+    # mean. So W keeps R's columns (N^2 instead of N^3 per frame, and the build no longer
+    # needs the dense |I| x |S| stencil matrix), less that 1/P^2, which returns as the
+    # pupil sum / P^2 in edge_sources.
+    ring = band.copy()
+    padded[reach:-reach, reach:-reach] = band
+    for dy, dx, _ in stencil:
+        ring |= padded[reach + dy : reach + dy + n, reach + dx : reach + dx + n]
+    ring &= pupil
+    ring_flat = np.flatnonzero(ring)
+    # Right-hand side as a linear map of phi_R: [phi_B - G_BI Lop_I phi ; -1^T Lop_I phi],
+    # where only the interior rows reaching R (I_R) are needed.
     position = np.full(n * n, -1)
-    position[pupil_flat] = np.arange(pupil_flat.size)
-    lop = np.zeros((interior_flat.size, pupil_flat.size))
+    position[ring_flat] = np.arange(ring_flat.size)
     ys, xs = np.divmod(interior_flat, n)
-    for dy, dx, w in stencil:
-        lop[np.arange(interior_flat.size), position[(ys + dy) * n + (xs + dx)]] += w
-    rhs = np.zeros((n_band + 1, pupil_flat.size))
+    neighbours = np.stack([position[(ys + dy) * n + (xs + dx)] for dy, dx, _ in stencil])
+    reaching = (neighbours >= 0).any(axis=0)
+    rows_flat = interior_flat[reaching]
+    lop = np.zeros((rows_flat.size, ring_flat.size))
+    rows = np.arange(rows_flat.size)
+    for (_, _, w), cols in zip(stencil, neighbours[:, reaching], strict=True):
+        hit = cols >= 0
+        lop[rows[hit], cols[hit]] += w
+    rhs = np.zeros((n_band + 1, ring_flat.size))
     rhs[np.arange(n_band), position[band_flat]] = 1.0
-    rhs[:n_band] -= green_between(band_flat, interior_flat) @ lop
+    rhs[:n_band] -= green_between(band_flat, rows_flat) @ lop
     rhs[n_band] = -lop.sum(axis=0)
     weights = np.linalg.solve(system, rhs)
+    weights[n_band] -= 1.0 / size**2
     return EdgeTransform(
         n=n,
         size=size,
@@ -443,6 +498,7 @@ def edge_transform(
         pixel_scale_m=pixel,
         _pupil_flat=pupil_flat,
         _band=band_flat,
+        _ring=ring_flat,
         dtype=dtype,
         _weights=np.ascontiguousarray(weights, dtype=dtype),
         _weights_t=np.ascontiguousarray(weights.T, dtype=dtype),
