@@ -12,7 +12,7 @@ Parts:
 
 - ``speed``: the global 6912 x 60 000 problem (48x48 pixels all in the pupil, n_history 3,
   60 000 frames of a ``.npy`` memmap) fitted with the defaults (``alpha="auto"``: the
-  hold-out selection, the target form and the rank included) in a subprocess that
+  selection, GCV at this size, the target form and the rank included) in a subprocess that
   reports its wall time and peak RSS (``resource.getrusage``), and at a fixed alpha for
   reference; the local EOF (``r = 2``) fitted on 48x48 x 20 000 frames of
   ``simulate("single-14")``; replay (frames/s) and ``step`` (us) of the local EOF and of
@@ -153,8 +153,8 @@ def _global_fit(quick: bool) -> list[BenchResult]:
         fixed_s, fixed_peak, fixed_notes = _timed_fits("global-fixed", str(path), 1)
     detail = (
         f"48x48 px x n_history 3 = 6912 features, {n_frames} frames of a float32 .npy "
-        f"memmap, float64 products, alpha='auto' (hold-out selection, target form and "
-        f"rank included), medians over subprocess runs; {notes}"
+        f"memmap, float64 products, alpha='auto' (criterion='auto': GCV at 8.7 samples "
+        f"per feature; target form and rank included), medians over subprocess runs; {notes}"
     )
     return [
         BenchResult(
@@ -557,7 +557,8 @@ def _training(quick: bool) -> list[BenchResult]:
     text = (
         "# EOF residual versus training frames\n\n"
         f"`simulate('single-14', seed={SEED})`, lag 2, n_history 3, alpha='auto' (chosen "
-        "on the last fifth of each training set), inner 7 m, "
+        "on the training set: hold-out on its last fifth, or GCV from "
+        f"{lf.eof.fitting.GCV_SAMPLES_PER_FEATURE:g} samples per feature), inner 7 m, "
         f"{n_test} test frames after the training frames.\n\n{curve.table()}\n"
     )
     (RESULTS / f"{stem}.md").write_text(text)

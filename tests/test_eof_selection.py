@@ -286,7 +286,21 @@ def test_auto_rank_is_the_smallest_within_tolerance_of_the_dense_filter():
     assert sel.ranks is not None and sel.rank_curve.shape == sel.ranks.shape
     dense = np.nanmin(sel.curves[sel.target])
     ok = sel.ranks[sel.rank_curve <= dense * (1 + lf.eof.RANK_TOLERANCE) ** 2]
-    assert eof.rank_ == (ok[0] if ok.size else None)
+    near = sel.rank_curve[-1] <= dense * (1 + lf.eof.records.RANK_LIMIT) ** 2
+    assert eof.rank_ == (ok[0] if ok.size else sel.ranks[-1] if near else None)
+    assert sel.ranks.max() <= lf.eof.records.RANK_MAX
+
+
+def test_auto_rank_without_a_rank_within_tolerance_takes_the_cap_within_the_limit():
+    from lqgfourier.eof.fitting import _smallest_rank
+
+    ranks = np.array([64, 128, 256])  # the grid ends at RANK_MAX
+    # None within 0.5 %; 256 within the 2 % limit: it is taken.
+    assert _smallest_rank(np.array([1.10, 1.05, 1.015]) ** 2, ranks, 1.0) == 256
+    # 256 is 5 % off: dense.
+    assert _smallest_rank(np.array([1.10, 1.08, 1.05]) ** 2, ranks, 1.0) is None
+    # Within tolerance: the smallest such rank.
+    assert _smallest_rank(np.array([1.004, 1.001, 1.0]) ** 2, ranks, 1.0) == 64
 
 
 def test_reduced_rank_curve_equals_brute_force_projections():
@@ -304,6 +318,60 @@ def test_reduced_rank_curve_equals_brute_force_projections():
         proj = u[:, :r] @ u[:, :r].T
         expected = np.sum((pv - proj @ f @ dv) ** 2) / dv.shape[1]
         assert value == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("target", ["absolute", "increment"])
+def test_gcv_fit_is_the_ridge_solution_at_its_alpha_and_projects_to_its_rank(target):
+    # GCV takes its filter from the same eigendecomposition (no Cholesky refit) and its
+    # low-rank factors from the spectrum; the references are numpy.linalg.solve on the
+    # explicit history matrix and the SVD of the dense filter's training predictions.
+    x = random_walks(300, 6, seed=21)
+    d, p = explicit_history(x, LAG, HIST)
+    y = p - d[:6] if target == "increment" else p
+    options = {"lag": LAG, "n_history": HIST, "alpha": "auto", "target": target, "chunk": 64}
+    dense = lf.eof.fit_global_ridge(x, criterion="gcv", rank=None, **options)
+    low = lf.eof.fit_global_ridge(x, criterion="gcv", rank=3, **options)
+    alpha = dense.selection.alpha * np.trace(d @ d.T) / d.shape[0]
+    ref = ridge(d, y, alpha)
+    shift = np.eye(6, 18) if target == "increment" else 0.0
+    np.testing.assert_allclose(dense.coef[0], ref + shift, rtol=0, atol=1e-9 * np.abs(ref).max())
+    u = np.linalg.svd(ref @ d, full_matrices=False)[0][:, :3]
+    np.testing.assert_allclose(
+        low.coef[0], u @ u.T @ ref + shift, rtol=0, atol=1e-9 * np.abs(ref).max()
+    )
+    assert low.factors is not None and low.factors[0].shape == (6, 3)
+
+
+def test_gcv_rank_curve_is_the_training_error_of_each_rank():
+    x = random_walks(300, 6, seed=22)
+    d, p = explicit_history(x, LAG, HIST)
+    fit = lf.eof.fit_global_ridge(
+        x, lag=LAG, n_history=HIST, alpha="auto", target="absolute", criterion="gcv", chunk=64
+    )
+    sel = fit.selection
+    f = ridge(d, p, sel.alpha * np.trace(d @ d.T) / d.shape[0])
+    spectrum = ridge_spectrum((d @ d.T)[None])
+    c = (p @ d.T)[None] @ spectrum.eigenvectors
+    from lqgfourier.eof.eigen import _spectral_rank_curve
+
+    got, _ = _spectral_rank_curve(spectrum, c, float(np.sum(p**2)), d.shape[1], sel.alpha, [1, 4])
+    u = np.linalg.svd(f @ d, full_matrices=False)[0]
+    for value, r in zip(got, (1, 4), strict=True):
+        expected = np.sum((p - u[:, :r] @ u[:, :r].T @ f @ d) ** 2) / d.shape[1]
+        assert value == pytest.approx(expected, rel=1e-8)
+
+
+def test_auto_criterion_is_gcv_from_enough_samples_per_feature():
+    per = lf.eof.fitting.GCV_SAMPLES_PER_FEATURE
+    k = 3 * HIST  # 3 features x 3 history frames
+    few = int(per * k) - 1 + LAG + HIST - 1  # one sample short of the threshold
+    x = random_walks(few + 1, 3, seed=23)
+    options = {"lag": LAG, "n_history": HIST, "alpha": "auto", "chunk": 64}
+    assert lf.eof.fit_global_ridge(x[:few], **options).selection.criterion == "holdout"
+    assert lf.eof.fit_global_ridge(x, **options).selection.criterion == "gcv"
+    # The local EOF keeps the hold-out at any size.
+    local = lf.eof.fit_local_ridge(x, np.arange(3)[:, None], **options)
+    assert local.selection.criterion == "holdout"
 
 
 def test_partial_spectrum_curves_match_the_complete_ones_above_the_margin():

@@ -7,6 +7,7 @@ chosen on these *validation* seeds, not on the benchmark's (seed 1) or the battl
 screens are cached after the first run)::
 
     MPLBACKEND=Agg python docs/_scripts/measure_eof_selection.py
+    MPLBACKEND=Agg python docs/_scripts/measure_eof_selection.py --part rule --curves DIR
 
 Measurements (lag 2, residual RMS over the inner 7 m over the quasi-integrator's, the
 battle's quick sizes: the first 10 000 frames of ``simulate(name, seed=2)`` for training,
@@ -22,10 +23,22 @@ the next 2000 for the test):
    directions of its predictions) and of principal-component regression (the filter on
    the leading eigenvectors of the fit block's Gram, refitted on every training frame),
    rank by rank, beside the dense filter.
+4. The criterion rule (``--part rule``, ``docs/_generated/eof_rule.rst``): for the global
+   EOF on seed 2, ``single-14`` at the battle's quick size (the GCV column of measurement 1
+   covers the other atmospheres) and ``single-14`` and ``maunakea`` at its paper size
+   (60 000 training frames, the next 10 000 for the test), one
+   eigendecomposition of the training Gram gives, for every alpha of the grid and both
+   target forms, the GCV criterion and the exact test error (the test block's normal
+   equations, the inner 7 m targets); at the quick size a second one, of the first 80 %
+   of the frames, the hold-out criterion. The table gives the test RMS ratio to the
+   quasi-integrator at the alpha each criterion chooses, beside the best alpha of the grid
+   in hindsight. With
+   ``--curves DIR`` the per-case curves are kept in ``DIR`` (``.npz``) and reused.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,11 +49,16 @@ from _rst import list_table
 
 import lqgfourier as lf
 from lqgfourier.eof import (
+    RidgeSystems,
+    history_normal_equations,
     history_normal_equations_split,
+    holdout_curves,
     increment_form,
     partial_spectrum,
+    ridge_spectrum,
     ridge_systems,
 )
+from lqgfourier.eof.fitting import GCV_SAMPLES_PER_FEATURE
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated"
@@ -178,9 +196,157 @@ def spectrum_sentence() -> str:
     )
 
 
+# -- the criterion rule ------------------------------------------------------------------
+RULE_CASES = [("single-14", 2, "quick"), ("single-14", 2, "paper"), ("maunakea", 2, "paper")]
+
+
+def _targets(systems: RidgeSystems, rows: np.ndarray, energy: float, form: str) -> RidgeSystems:
+    """``systems`` restricted to the target rows ``rows`` (their energy given)."""
+    return RidgeSystems(
+        systems.gram,
+        systems.cross[:, rows],
+        np.array([energy]),
+        systems.n_samples,
+        systems.self_index[:, rows],
+        form=form,  # type: ignore[arg-type]
+    )
+
+
+def rule_curves(name: str, seed: int, size: str) -> dict[str, np.ndarray]:
+    """GCV, hold-out and exact test curves of one case (see the module docstring)."""
+    if size == "quick":
+        n_train, n_test = N_TRAIN, N_TEST
+    else:
+        n_train, n_test = (90_000 if name == "single-7" else 60_000), 10_000
+    screens = lf.atmosphere.simulate(name, n_frames=n_train + n_test, seed=seed)
+    train, test = screens[:n_train], screens[n_train:]
+    pupil, alphas = screens.pupil, np.asarray(lf.eof.DEFAULT_ALPHAS)
+    rows = np.flatnonzero(test.inner_mask(7.0)[pupil])
+    out: dict[str, np.ndarray] = {"alphas": alphas}
+    tne = ridge_systems(history_normal_equations(test.phase, lag=LAG, n_history=3, mask=pupil))
+    x = np.asarray(test.phase, dtype=np.float64)[:, pupil][:, rows]
+    tests = [
+        _targets(tne, rows, float(np.sum(x[4:] ** 2)), "absolute"),
+        _targets(increment_form(tne), rows, float(np.sum((x[4:] - x[2:-2]) ** 2)), "increment"),
+    ]
+    out["test_integrator"] = np.array(tests[1].energy[0] / tne.n_samples / rows.size)
+    if size == "quick":
+        parts = history_normal_equations_split(
+            train.phase, lag=LAG, n_history=3, mask=pupil, split=n_train - round(0.2 * n_train)
+        )
+        full = ridge_systems(parts.full)
+    else:
+        parts = None
+        full = ridge_systems(
+            history_normal_equations(train.phase, lag=LAG, n_history=3, mask=pupil)
+        )
+    spec = ridge_spectrum(full.gram)
+    lam, vec = spec.eigenvalues, spec.eigenvectors
+    w = 1.0 / (lam[:, None, :] + (alphas * spec.scale[0])[None, :, None])
+    out["gcv_df"] = (lam[:, None, :] * w).sum(-1)[0]
+    out["gcv_n"] = np.array(full.n_samples)
+    out["n_features"] = np.array(lam.shape[1])
+    fits = []
+    for form, systems in (("absolute", full), ("increment", increment_form(full))):
+        c2 = np.sum(np.abs(systems.cross @ vec) ** 2, axis=1)
+        fitted = (c2[:, None, :] * (2 * w - lam[:, None, :] * w**2)).sum(-1)
+        out[f"gcv_rss_{form}"] = (systems.energy[:, None] - fitted)[0]
+        fits.append(_targets(systems, rows, 0.0, form))
+    curves = holdout_curves(spec, fits, tests, alphas)
+    for form, curve in zip(("absolute", "increment"), curves, strict=True):
+        out[f"test_{form}"] = curve[0] / rows.size
+    del spec, vec, w, fits
+    if parts is not None:
+        fit, val = ridge_systems(parts.fit), ridge_systems(parts.validation)
+        spec = ridge_spectrum(fit.gram)
+        pairs = holdout_curves(
+            spec, [fit, increment_form(fit)], [val, increment_form(val)], alphas
+        )
+        for form, curve in zip(("absolute", "increment"), pairs, strict=True):
+            out[f"holdout_{form}"] = curve[0] / fit.cross.shape[1]
+    return out
+
+
+def _choice(curves: dict[str, np.ndarray]) -> tuple[str, int]:
+    form = min(curves, key=lambda f: float(np.nanmin(curves[f])))
+    return form, int(np.nanargmin(curves[form]))
+
+
+def rule_table(folder: Path | None) -> str:
+    rows = []
+    for name, seed, size in RULE_CASES:
+        path = None if folder is None else folder / f"{name}_{seed}_{size}.npz"
+        if path is not None and path.exists():
+            d = dict(np.load(path))
+        else:
+            d = rule_curves(name, seed, size)
+            if path is not None:
+                folder.mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
+                np.savez(path, **d)
+        alphas, n, df = d["alphas"], float(d["gcv_n"]), d["gcv_df"]
+        per_feature = n / float(d["n_features"])
+
+        def test(choice: tuple[str, int], d: dict = d) -> float:
+            return float(np.sqrt(d[f"test_{choice[0]}"][choice[1]] / d["test_integrator"]))
+
+        def label(choice: tuple[str, int], alphas: np.ndarray = alphas) -> str:
+            return f"{test(choice):.3g} ({alphas[choice[1]]:.2g}, {choice[0][:3]})"
+
+        best = _choice({f: d[f"test_{f}"] for f in ("absolute", "increment")})
+        gcv = _choice(
+            {
+                f: np.where(
+                    df < n, np.maximum(d[f"gcv_rss_{f}"], 0) / n / (1 - df / n) ** 2, np.inf
+                )
+                for f in ("absolute", "increment")
+            }
+        )
+        holdout = (
+            _choice({f: d[f"holdout_{f}"] for f in ("absolute", "increment")})
+            if "holdout_absolute" in d
+            else None
+        )
+        auto = gcv if per_feature >= GCV_SAMPLES_PER_FEATURE else holdout
+        rows.append(
+            [
+                f"{name}, seed {seed}, {int(n + LAG + 2)} frames",
+                f"{per_feature:.1f}",
+                label(best),
+                "" if holdout is None else label(holdout),
+                label(gcv),
+                "" if auto is None else f"{test(auto) / test(best):.3f}",
+            ]
+        )
+    return list_table(
+        [
+            "case (training frames)",
+            "samples per feature",
+            "best alpha in hindsight: test ratio (alpha, form)",
+            "hold-out's choice",
+            "GCV's choice",
+            "auto's test RMS / hindsight best",
+        ],
+        rows,
+        "22 10 20 16 16 16",
+    )
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=("all", "rule"), default="all")
+    parser.add_argument("--curves", type=Path, help="keep and reuse per-case curves here")
+    args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     start = time.perf_counter()
+    stamp = datetime.now(UTC).strftime("%Y-%m-%d %H:%M")
+    (OUT / "eof_rule.rst").write_text(
+        rule_table(args.curves)
+        + f"\n*Measured by* ``docs/_scripts/measure_eof_selection.py --part rule`` *on "
+        f"{source_state()}, {stamp} UTC; test ratios are the RMS over the inner 7 m of "
+        "every test frame over the quasi-integrator's, lag 2.*\n"
+    )
+    if args.part == "rule":
+        return
     (OUT / "eof_spectrum.rst").write_text(spectrum_sentence())
     (OUT / "eof_criterion.rst").write_text(criterion_table())
     (OUT / "eof_ranks.rst").write_text(rank_table())

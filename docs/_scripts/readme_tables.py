@@ -175,7 +175,9 @@ def _choices(data: Mapping[str, Any], predictor: str = "eof") -> str:
             if c["alpha_relative"] is None
             else f"alpha {c['alpha_relative']:.3g} of the mean eigenvalue"
         )
-        parts.append(f"{atmosphere} {alpha}, {c['target']} target, {rank}")
+        # Battle files written before the criterion was recorded used the hold-out.
+        how = "by GCV" if c.get("criterion") == "gcv" else "by the hold-out of the last fifth"
+        parts.append(f"{atmosphere} {alpha}, {c['target']} target, {rank} ({how})")
     return "; ".join(parts)
 
 
@@ -235,11 +237,7 @@ def _battle_paper(files: Mapping[str, Any]) -> str:
     if missed:
         shortfall += f" It misses its target on {_joined(missed)}."
     choices = _choices(data)
-    chosen = (
-        f" The global EOF chose, on its training frames only (the last fifth held out): {choices}."
-        if choices
-        else ""
-    )
+    chosen = f" The global EOF chose, on its training frames only: {choices}." if choices else ""
     return "\n".join(
         [
             f"`{data['command']}` runs the study's comparison at its sizes: "

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -207,6 +209,97 @@ def sample_spectrum(samples: np.ndarray) -> RidgeSpectrum:
     vec = np.ascontiguousarray(_h(vh[order]))[None]
     scale = np.array([np.sum(np.abs(samples) ** 2) / samples.shape[1]])
     return RidgeSpectrum(lam, vec, scale, np.zeros(1))
+
+
+# A global Gram above this size is decomposed partially first (its leading pairs).
+_PARTIAL_ABOVE = 1536
+_PARTIAL_START = 1024
+
+
+def _adaptive_spectrum(
+    gram: np.ndarray, valid: np.ndarray | None, score: Any, *, keep_gram: bool = False
+) -> tuple[RidgeSpectrum, list[np.ndarray]]:
+    """The fit Gram's spectrum and the curves it scores: partial while it suffices.
+
+    A partial spectrum scores only ``alpha`` well above what it leaves of the Gram. While
+    the best score sits at the smallest ``alpha`` it could score, the number of pairs
+    doubles; past half the features the complete decomposition is used.
+    """
+    k_dim = gram.shape[1]
+    if gram.shape[0] == 1 and k_dim > _PARTIAL_ABOVE:
+        n_vectors = _PARTIAL_START
+        while 2 * n_vectors <= k_dim:
+            spectrum = partial_spectrum(gram, n_vectors)
+            scores = score(spectrum)
+            full = np.stack([c[0] for c in scores])
+            if not np.isnan(full).any():
+                return spectrum, scores
+            best = np.unravel_index(np.nanargmin(full), full.shape)[1]
+            first = int(np.flatnonzero(~np.isnan(full).all(axis=0))[0])
+            if best > first:
+                return spectrum, scores
+            n_vectors *= 2
+    # Unless kept, the fit Gram is needed no more once its increment rows are taken.
+    spectrum = ridge_spectrum(gram, valid=valid, overwrite=not keep_gram)
+    return spectrum, score(spectrum)
+
+
+# -- what follows from a complete spectrum without the Gram (the fit's GCV path) ---------
+def _projections(
+    spectrum: RidgeSpectrum, cross: np.ndarray, self_index: np.ndarray, forms: Sequence[str]
+) -> dict[str, np.ndarray]:
+    """``C = B V`` of each target form from one product: ``G[self] V = V[self] diag(lam)``
+    for a complete spectrum, so the increment form's ``C`` is the absolute one's minus it."""
+    vec, lam = spectrum.eigenvectors, spectrum.eigenvalues
+    c_abs = cross @ vec  # (S, m, L)
+    out = {"absolute": c_abs}
+    if "increment" in forms:
+        own = np.take_along_axis(vec, self_index[:, :, None], axis=1)  # (S, m, L)
+        out["increment"] = c_abs - own * lam[:, None, :]
+    return {f: out[f] for f in forms}
+
+
+def _spectral_rank_curve(
+    spectrum: RidgeSpectrum,
+    c: np.ndarray,
+    energy: float,
+    n_samples: int,
+    alpha_rel: float,
+    ranks: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Training error of the reduced-rank filters of ``F = C W V^H``, and their basis.
+
+    With a complete spectrum ``F B^H = C W C^H`` and ``F G F^H = C W diag(lam) W C^H``:
+    ``output_basis`` and ``reduced_rank_curve`` on the training samples from ``C`` alone,
+    ``O(p^2 K)`` instead of ``O(p K^2)``.
+    """
+    import scipy.linalg
+
+    lam = spectrum.eigenvalues[0]
+    cw = c[0] / (lam + alpha_rel * spectrum.scale[0])
+    x_mat = cw @ _h(c[0])
+    half = cw * np.sqrt(lam)
+    y_mat = half @ _h(half)
+    _, basis = scipy.linalg.eigh((y_mat + _h(y_mat)) / 2, check_finite=False)
+    basis = np.ascontiguousarray(basis[:, ::-1])
+    gain = np.sum(basis.conj() * ((2 * x_mat - y_mat) @ basis), axis=0).real
+    total = energy - np.cumsum(gain)
+    idx = [min(max(int(r), 1), basis.shape[1]) - 1 for r in ranks]
+    return np.maximum(total[idx], 0.0) / float(n_samples), basis
+
+
+def _spectral_filter(
+    spectrum: RidgeSpectrum, c: np.ndarray, alpha_abs: np.ndarray, basis: np.ndarray | None
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    """``F = C W V^H`` (dense), or the low-rank factors ``(U_r, U_r^H F)`` and their
+    product."""
+    vec = spectrum.eigenvectors
+    cw = c / (spectrum.eigenvalues + np.asarray(alpha_abs)[:, None])[:, None, :]
+    if basis is None:
+        return cw @ _h(vec), None
+    basis = np.ascontiguousarray(basis)
+    weights = np.ascontiguousarray((_h(basis) @ cw[0]) @ _h(vec[0]))
+    return (basis @ weights)[None], (basis, weights)
 
 
 def _h(x: np.ndarray) -> np.ndarray:

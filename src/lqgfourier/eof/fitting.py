@@ -15,7 +15,16 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .eigen import RidgeSpectrum, _h, partial_spectrum, ridge_spectrum, sample_spectrum
+from .eigen import (
+    RidgeSpectrum,
+    _adaptive_spectrum,
+    _h,
+    _projections,
+    _spectral_filter,
+    _spectral_rank_curve,
+    ridge_spectrum,
+    sample_spectrum,
+)
 from .normal_equations import (
     HoldoutSplit,
     history_normal_equations,
@@ -24,8 +33,8 @@ from .normal_equations import (
     local_normal_equations,
     local_normal_equations_split,
 )
-from .products import AlphaScale
-from .records import RANK_TOLERANCE, RidgeFit, RidgeSelection, rank_grid
+from .products import AlphaScale, _Frames
+from .records import RANK_LIMIT, RANK_TOLERANCE, RidgeFit, RidgeSelection, rank_grid
 from .ridge import regularisation, solve_ridge, solve_ridge_batched
 from .selection import (
     FORMS,
@@ -40,10 +49,29 @@ from .selection import (
     spectral_coef,
 )
 
-__all__ = ["fit_global_ridge", "fit_local_ridge"]
+__all__ = ["GCV_SAMPLES_PER_FEATURE", "fit_global_ridge", "fit_local_ridge"]
 
 
-Criterion = Literal["holdout", "gcv"]
+Criterion = Literal["auto", "holdout", "gcv"]
+
+
+GCV_SAMPLES_PER_FEATURE = 5.0
+
+
+"""``criterion="auto"`` takes GCV for a global EOF with at least this many training
+samples per feature, the hold-out below (placed between the battle's quick and paper
+sizes on validation seed 2; see the EOF guide)."""
+
+
+def _criterion(criterion: str, n_samples: int, n_features: int, *, local: bool) -> Criterion:
+    """The criterion ``"auto"`` stands for: GCV with many samples per feature, else the
+    hold-out (whose fit block, a fraction smaller, then leads to a larger ``alpha`` than
+    the full refit needs when the test error still falls steeply with the frames)."""
+    if criterion != "auto":
+        return criterion  # type: ignore[return-value]
+    if local or n_samples < GCV_SAMPLES_PER_FEATURE * n_features:
+        return "holdout"
+    return "gcv"
 
 
 # -- choosing ------------------------------------------------------------------------------
@@ -92,39 +120,6 @@ def _refit_dense(
     return coef[:, None, :], alphas
 
 
-# A global Gram above this size is decomposed partially first (its leading pairs).
-_PARTIAL_ABOVE = 1536
-_PARTIAL_START = 1024
-
-
-def _adaptive_spectrum(
-    fit_sys: RidgeSystems, score: Any, *, keep_gram: bool = False
-) -> tuple[RidgeSpectrum, list[np.ndarray]]:
-    """The fit Gram's spectrum and the curves it scores: partial while it suffices.
-
-    A partial spectrum scores only ``alpha`` well above what it leaves of the Gram. While
-    the best score sits at the smallest ``alpha`` it could score, the number of pairs
-    doubles; past half the features the complete decomposition is used.
-    """
-    k_dim = fit_sys.gram.shape[1]
-    if fit_sys.gram.shape[0] == 1 and k_dim > _PARTIAL_ABOVE:
-        n_vectors = _PARTIAL_START
-        while 2 * n_vectors <= k_dim:
-            spectrum = partial_spectrum(fit_sys.gram, n_vectors)
-            scores = score(spectrum)
-            full = np.stack([c[0] for c in scores])
-            if not np.isnan(full).any():
-                return spectrum, scores
-            best = np.unravel_index(np.nanargmin(full), full.shape)[1]
-            first = int(np.flatnonzero(~np.isnan(full).all(axis=0))[0])
-            if best > first:
-                return spectrum, scores
-            n_vectors *= 2
-    # Unless kept, the fit Gram is needed no more once its increment rows are taken.
-    spectrum = ridge_spectrum(fit_sys.gram, valid=fit_sys.valid, overwrite=not keep_gram)
-    return spectrum, score(spectrum)
-
-
 # -- the criterion, one history length -----------------------------------------------------
 @dataclass
 class _Candidate:
@@ -161,16 +156,21 @@ def _select(
             scores = score(spectrum)
         else:
             # The reduced-rank step needs the fit Gram after the decomposition.
-            spectrum, scores = _adaptive_spectrum(fit_sys, score, keep_gram=low_rank)
+            spectrum, scores = _adaptive_spectrum(
+                fit_sys.gram, fit_sys.valid, score, keep_gram=low_rank
+            )
         baseline = float(increment_form(val_sys).energy.sum() / val_sys.n_samples)
         n_fit, n_val = fit_sys.n_samples, val_sys.n_samples
     else:
+        # Every form is taken before the decomposition, which may overwrite the Gram.
+        in_forms: dict[str, RidgeSystems] = {f: _in_form(full, f) for f in FORMS}
         if samples is not None and full.n_samples < k_dim:
             spectrum = sample_spectrum(samples(None))
         else:
-            spectrum = ridge_spectrum(full.gram, valid=full.valid)
-        scores = [gcv_curves(spectrum, _in_form(full, f), alphas) for f in forms]
-        baseline = float(increment_form(full).energy.sum() / full.n_samples)
+            spectrum = ridge_spectrum(full.gram, valid=full.valid, overwrite=True)
+        projected = _projections(spectrum, full.cross, full.self_index, forms)
+        scores = [gcv_curves(spectrum, in_forms[f], alphas, projected=projected[f]) for f in forms]
+        baseline = float(in_forms["increment"].energy.sum() / full.n_samples)
         n_fit = n_val = full.n_samples
     total = float(n_sys * n_targets)
     curves = {f: c.sum(axis=0) / total for f, c in zip(forms, scores, strict=True)}
@@ -185,21 +185,37 @@ def _select(
             # The reduced-rank filters of the fit-block filter, scored on the validation
             # block (GCV: on the training samples, without a correction for the rank).
             if criterion == "holdout":
-                on, scored_on, gram = fits[forms.index(form)], vals[forms.index(form)], fit_sys
+                on, scored_on = fits[forms.index(form)], vals[forms.index(form)]
+                f_fit = spectral_coef(spectrum, on, alpha_rel * spectrum.scale)[0]
+                basis = output_basis(f_fit, fit_sys.gram[0])[1]
+                per_rank = reduced_rank_curve(f_fit, basis, scored_on, ranks) / total
+                dense = float(curves[form][i_alpha])
             else:
-                on = scored_on = _in_form(full, form)
-                gram = full
-            f_fit = spectral_coef(spectrum, on, alpha_rel * spectrum.scale)[0]
-            basis = output_basis(f_fit, gram.gram[0])[1]
-            per_rank = reduced_rank_curve(f_fit, basis, scored_on, ranks) / total
-            chosen = _smallest_rank(per_rank, ranks, float(curves[form][i_alpha]))
+                # GCV: the training error of each rank against the dense filter's (the
+                # criterion has no correction for the rank).
+                scored = in_forms[form]
+                per_rank, basis = _spectral_rank_curve(
+                    spectrum, projected[form], scored.energy[0], scored.n_samples, alpha_rel,
+                    np.append(ranks, n_targets),
+                )  # fmt: skip
+                per_rank, dense = per_rank[:-1] / total, float(per_rank[-1] / total)
+            chosen = _smallest_rank(per_rank, ranks, dense)
+    factors = None
     if criterion == "holdout":
         coef, alpha_abs = _refit_dense(full, form, alpha_rel, keep_gram=chosen is not None)
+        if chosen is not None:
+            factors = _reduce(coef[0], full.gram[0], chosen)
     else:
-        coef = spectral_coef(spectrum, _in_form(full, form), alpha_rel * spectrum.scale)
         alpha_abs = alpha_rel * spectrum.scale
+        if chosen is not None and per_rank is None:  # an explicit rank
+            scored = in_forms[form]
+            _, basis = _spectral_rank_curve(
+                spectrum, projected[form], scored.energy[0], 1, alpha_rel, np.array([1])
+            )
+        coef, factors = _spectral_filter(
+            spectrum, projected[form], alpha_abs, None if chosen is None else basis[:, :chosen]
+        )
     del spectrum
-    factors = None if chosen is None else _reduce(coef[0], full.gram[0], chosen)
     if factors is not None:
         coef = (factors[0] @ factors[1])[None]
     coef = _with_identity(coef, full, form)
@@ -231,9 +247,12 @@ def _select(
 
 
 def _smallest_rank(per_rank: np.ndarray, ranks: np.ndarray, dense: float) -> int | None:
-    """The smallest rank within :data:`RANK_TOLERANCE` (RMS) of the dense filter."""
+    """The smallest rank within :data:`RANK_TOLERANCE` (RMS) of the dense filter, else the
+    largest (at most :data:`RANK_MAX`) if within :data:`RANK_LIMIT`, else None (dense)."""
     ok = np.flatnonzero(per_rank <= dense * (1 + RANK_TOLERANCE) ** 2)
-    return int(ranks[ok[0]]) if ok.size else None
+    if ok.size:
+        return int(ranks[ok[0]])
+    return int(ranks[-1]) if per_rank[-1] <= dense * (1 + RANK_LIMIT) ** 2 else None
 
 
 def _reduce(coef: np.ndarray, gram: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
@@ -312,6 +331,8 @@ def _run(
     build_samples: Any,
     n_frames: int,
     *,
+    n_features: int,
+    local: bool,
     lag: int,
     n_history: int | Sequence[int],
     alpha: float | str,
@@ -342,7 +363,9 @@ def _run(
     best: _Candidate | None = None
     scores: dict[int, float] = {}
     for n in histories:
-        if criterion == "holdout":
+        n_samples = n_frames - lag - n + 1
+        chosen_criterion = _criterion(criterion, n_samples, n * n_features, local=local)
+        if chosen_criterion == "holdout":
             split = build_split(n, _split_frame(n_frames, holdout, lag + n))
             full = ridge_systems(split.full)
         else:
@@ -350,7 +373,7 @@ def _run(
         candidate = _select(
             full,
             split,
-            criterion=criterion,
+            criterion=chosen_criterion,
             alphas=grid,
             target=target,
             rank=rank,
@@ -375,7 +398,7 @@ def fit_global_ridge(
     mask: np.ndarray | None = None,
     alpha_scale: AlphaScale = "absolute",
     target: str = "auto",
-    criterion: Criterion = "holdout",
+    criterion: Criterion = "auto",
     holdout: float = 0.2,
     alphas: Sequence[float] | None = None,
     rank: int | str | None = "auto",
@@ -402,9 +425,10 @@ def fit_global_ridge(
     target : {"auto", "absolute", "increment"}, optional
         Target form; ``"auto"`` lets the criterion choose (with a numeric ``alpha``: the
         absolute form, the study's regression).
-    criterion : {"holdout", "gcv"}, optional
-        Time-blocked hold-out (the last ``holdout`` of the frames, then a refit on all) or
-        GCV on all frames.
+    criterion : {"auto", "holdout", "gcv"}, optional
+        Time-blocked hold-out (the last ``holdout`` of the frames, then a refit on all),
+        GCV on all frames, or ``"auto"``: GCV from :data:`GCV_SAMPLES_PER_FEATURE` training
+        samples per feature up, the hold-out below (the local EOF: the hold-out).
     holdout : float, optional
         Fraction of the frames in the validation block.
     alphas : sequence of float, optional
@@ -433,8 +457,8 @@ def fit_global_ridge(
     >>> from lqgfourier.eof import fit_global_ridge
     >>> x = np.cumsum(np.random.default_rng(0).normal(size=(600, 3)), axis=0)
     >>> fit = fit_global_ridge(x, lag=1, n_history=2, alpha="auto", chunk=256)
-    >>> fit.coef.shape, fit.selection.criterion
-    ((1, 3, 6), 'holdout')
+    >>> fit.coef.shape, fit.selection.criterion  # 597 samples for 6 features: GCV
+    ((1, 3, 6), 'gcv')
     """
     from .selection import DEFAULT_ALPHAS
 
@@ -456,6 +480,8 @@ def fit_global_ridge(
         build_split,
         build_samples,
         len(frames),
+        n_features=_Frames(frames, mask, np.float64).n_features,
+        local=False,
         lag=lag,
         n_history=n_history,
         alpha=alpha,
@@ -479,7 +505,7 @@ def fit_local_ridge(
     tiles: np.ndarray | None = None,
     alpha_scale: AlphaScale = "absolute",
     target: str = "auto",
-    criterion: Criterion = "holdout",
+    criterion: Criterion = "auto",
     holdout: float = 0.2,
     alphas: Sequence[float] | None = None,
     chunk: int,
@@ -556,6 +582,8 @@ def fit_local_ridge(
         build_split,
         None,
         len(frames),
+        n_features=1,
+        local=True,
         lag=lag,
         n_history=n_history,
         alpha=alpha,

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["RANK_TOLERANCE", "RidgeFit", "RidgeSelection", "rank_grid"]
+__all__ = ["RANK_LIMIT", "RANK_MAX", "RANK_TOLERANCE", "RidgeFit", "RidgeSelection", "rank_grid"]
 
 
 RANK_TOLERANCE = 0.005
@@ -14,6 +14,22 @@ RANK_TOLERANCE = 0.005
 
 """``rank="auto"`` keeps the smallest rank whose criterion RMS is within this fraction
 of the dense filter's (0.5 %, chosen on validation seed 2; see the EOF guide)."""
+
+
+RANK_MAX = 256
+
+
+"""The largest rank ``rank="auto"`` scores: ``step`` costs ``rank (K + p)`` multiply-adds,
+and at 256 on the study's pupil (K + p = 7216) that is 1.8 million, within the
+benchmark's 500 us step budget with room for a shared machine."""
+
+
+RANK_LIMIT = 0.02
+
+
+"""When no rank up to :data:`RANK_MAX` is within :data:`RANK_TOLERANCE`, ``rank="auto"``
+takes :data:`RANK_MAX` if its criterion RMS is within this fraction of the dense filter's
+(the benchmark's allowance for the low-rank filter), else the dense filter."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,8 +135,9 @@ class RidgeFit:
 
 
 def rank_grid(n_features: int, n_targets: int) -> np.ndarray:
-    """The ranks ``rank="auto"`` scores: 16, 23, 32, ... (steps of sqrt 2) below the rank
-    at which a low-rank filter costs as much as the dense one.
+    """The ranks ``rank="auto"`` scores: 16, 23, 32, ... (steps of sqrt 2) up to
+    :data:`RANK_MAX`, below the rank at which a low-rank filter costs as much as the dense
+    one.
 
     Parameters
     ----------
@@ -139,4 +156,4 @@ def rank_grid(n_features: int, n_targets: int) -> np.ndarray:
     """
     dense = n_features * n_targets / (n_features + n_targets)
     grid = np.unique(np.round(16 * 2 ** (np.arange(0, 40) / 2)).astype(int))
-    return grid[grid < dense]
+    return grid[(grid < dense) & (grid <= RANK_MAX)]

@@ -199,6 +199,7 @@ def gcv_curves(
     alphas: Sequence[float] | np.ndarray,
     *,
     ranks: Sequence[int] | np.ndarray | None = None,
+    projected: np.ndarray | None = None,
 ) -> np.ndarray:
     r"""Generalised cross-validation of every relative ``alpha``, per system.
 
@@ -219,6 +220,8 @@ def gcv_curves(
         Relative regularisations (fractions of each system's mean eigenvalue).
     ranks : sequence of int, optional
         Also score the filters truncated to the leading ``r`` eigenvectors.
+    projected : ndarray, shape (S, m, L), optional
+        ``systems.cross @ spectrum.eigenvectors`` if already formed.
 
     Returns
     -------
@@ -240,7 +243,7 @@ def gcv_curves(
         raise ValueError("GCV needs a complete spectrum (ridge_spectrum or sample_spectrum)")
     alpha_abs = _absolute_alphas(spectrum, alphas)
     lam = spectrum.eigenvalues
-    c = systems.cross @ spectrum.eigenvectors  # (S, m, K)
+    c = systems.cross @ spectrum.eigenvectors if projected is None else projected
     c2 = np.sum(np.abs(c) ** 2, axis=1)  # (S, K)
     w = _weights(lam, alpha_abs)
     fitted = c2[:, None, :] * (2 * w - lam[:, None, :] * w**2)  # (S, A, K)

@@ -282,7 +282,8 @@ class BattleResult:
                 )
                 rank = "dense" if c["rank"] is None else f"rank {c['rank']}"
                 ratio = c["criterion_ratio"]
-                checked = "" if ratio is None else f"; hold-out {ratio:.3f}x the integrator"
+                crit = "GCV" if c.get("criterion") == "gcv" else "hold-out"
+                checked = "" if ratio is None else f"; {crit} {ratio:.3f}x the integrator"
                 lines.append(f"- {name} {label}: {alpha}, {c['target']} target, {rank}{checked}")
         head = "EOF choices (on the training frames only):"
         facts = " ".join(STUDY_CODE_FACTS[:2])
@@ -372,6 +373,7 @@ def _eof_choice(predictor: EOF) -> dict[str, Any]:
         "target": predictor.target_,
         "rank": predictor.rank_,
         "criterion_ratio": ratio,
+        "criterion": None if selection is None else selection.criterion,
     }
 
 
