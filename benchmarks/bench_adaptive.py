@@ -1,4 +1,5 @@
-"""Adaptive PFC and the safety supervisor: a wind change on exact frozen flow, and costs.
+"""Adaptive PFC, adaptive EOF and the safety supervisor: a wind change on exact frozen
+flow, and costs.
 
 Targets (issue 13):
 
@@ -9,7 +10,11 @@ Targets (issue 13):
 - the supervised predictors (over the static and over the adaptive PFC, integrator
   fallback) are <= 1.10x the integrator over every window of 500 frames of every case;
 - an adaptive step costs <= 2x a static one, amortised over the refit period, and a
-  refit keeps up with real time at 2 kHz (reported as frames per second of refits).
+  refit keeps up with real time at 2 kHz (reported as frames per second of refits);
+- the adaptive EOF (``lf.EOF(adapt=True)``, local radius 2 on the 48 x 48 cases, global on
+  the same cases at 24 x 24: one 5400 x 5400 eigendecomposition per refit at 48 x 48 is
+  beyond the time of a benchmark run) the same, beside the static EOF of the same fit,
+  and no worse than the static EOF on the Keck tip/tilt telemetry.
 
 Scores are the study's: residual RMS over the inner 7 m, piston removed, lag 2, 8000
 training frames; 12 000 test frames with the turn after 4000 of them (2 s). Seed 1; the
@@ -18,11 +23,13 @@ defaults of ``lf.pfc.Adaptation`` and ``lf.Supervised`` are checked on seeds 11 
 the work (``time.thread_time``), with wall times beside them: the machine is shared.
 
 ``python benchmarks/bench_adaptive.py --json benchmarks/results/adaptive.json`` also
-writes the measurements for ``docs/_scripts/adaptive_tables.py``.
+writes the measurements for ``docs/_scripts/adaptive_tables.py``; ``--eof-only`` measures
+the EOF parts alone and merges them into that file (the PFC parts kept as they are).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import statistics
 import sys
@@ -204,14 +211,215 @@ def _background(*, quick: bool) -> dict[str, Any]:
     }
 
 
+EOF_KINDS = (("local EOF", 2, 48), ("global EOF", None, 24))  # name, radius, grid
+
+
+def _static_copy(adaptive: lf.EOF) -> lf.EOF:
+    """The same fit without adaptation (the static filter the adaptive one starts from)."""
+    static = copy.deepcopy(adaptive)
+    static.adapt = None
+    static.reset()
+    return static
+
+
+def _eof_case(
+    stem: str, turn_deg: float, *, quick: bool, kinds: tuple = EOF_KINDS
+) -> dict[str, Any]:
+    n_train, n_test, t0 = (4000, 6000, 2000) if quick else (8000, 12000, 4000)
+    out: dict[str, Any] = {"case": f"{stem}, {turn_deg:g} deg", "frames": [n_train, n_test, t0]}
+    for name, radius, n in kinds:
+        grid = 24 if quick else n
+        train, test = _screens(stem, turn_deg, n=grid, n_train=n_train, n_test=n_test, t0=t0)
+        wall, cpu = time.perf_counter(), time.process_time()
+        adaptive = lf.EOF(lag=LAG, local_radius=radius, adapt=True).fit(train)
+        fit = (time.perf_counter() - wall, time.process_time() - cpu)
+        predictors = {
+            "integrator": lf.Integrator(lag=LAG).fit(train),
+            "static": _static_copy(adaptive),
+            "adaptive": adaptive,
+        }
+        result = lf.replay(predictors, test, eval_mask=test.inner_mask(7.0))
+        base = result.rms_nm["integrator"]
+        log = adaptive.adaptation_
+        record: dict[str, Any] = {
+            "grid": grid,
+            "fit_s": fit,
+            "refit_cpu_s": float(np.median(log.cpu_seconds)),
+            "refit_s": float(np.median(log.seconds)),
+            "n_refits": int(log.refit_frames.size),
+            "failed_refits": int(log.failed.sum()),
+            "alpha_median": float(np.median(log.alpha)),
+            "static_alpha": float(adaptive.forgetting_.alpha),
+            "target": adaptive.target_,
+        }
+        for which in ("static", "adaptive"):
+            rms = result.rms_nm[which]
+            ratios = _window_ratios(rms, base)
+            before = slice(LAG + 1, t0)
+            after = slice(t0 + (2000 if quick else 4000), None)
+            record[which] = {
+                "before": float(np.nanmean(rms[before]) / np.nanmean(base[before])),
+                "after_2s": float(np.nanmean(rms[after]) / np.nanmean(base[after])),
+                "worst_window": float(np.nanmax(ratios)),
+                "recovery_s": _recovery_s(ratios, t0, 0.5),
+            }
+        out[name] = record
+    return out
+
+
+def _eof_costs(*, quick: bool, kinds: tuple = EOF_KINDS, steps: int = 2000) -> dict[str, Any]:
+    """Static and adaptive EOF step times on a steady wind, refits included (CPU)."""
+    out: dict[str, Any] = {}
+    for name, radius, n in kinds:
+        grid = 24 if quick else n
+        screens = lf.atmosphere.simulate_boiling("single-14", n_frames=6000, seed=SEED, n=grid)
+        train, test = screens.split(4000)
+        adaptive = lf.EOF(lag=LAG, local_radius=radius, adapt=True).fit(train)
+        static = _static_copy(adaptive)
+        frames = np.asarray(test.phase)[:steps]
+
+        def run(p: lf.EOF, frames: np.ndarray = frames) -> tuple[float, float]:
+            p.reset()
+            wall, cpu = time.perf_counter(), time.thread_time()
+            for frame in frames:
+                p.step(frame)
+            return time.perf_counter() - wall, time.thread_time() - cpu
+
+        times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
+        for _ in range(2):  # interleaved, so that both see the same load
+            times["static"].append(run(static))
+            times["adaptive"].append(run(adaptive))
+        log = adaptive.online_adaptation_
+        best = {k: min(t, key=lambda x: x[1]) for k, t in times.items()}
+        per_frame = {k: 1e6 * np.array(t) / frames.shape[0] for k, t in best.items()}
+        period = lf.eof.forgetting_options(True).period  # type: ignore[union-attr]
+        out[name] = {
+            "grid": grid,
+            "static_step_us": float(per_frame["static"][1]),
+            "static_step_wall_us": float(per_frame["static"][0]),
+            "amortised_us": float(per_frame["adaptive"][1]),
+            "amortised_wall_us": float(per_frame["adaptive"][0]),
+            "refit_cpu_s": float(np.median(log.cpu_seconds)),
+            "refit_s": float(np.median(log.seconds)),
+            "n_refits": int(log.refit_frames.size),
+            "period": period,
+            "static_rank": static.rank_,
+            "steps": int(frames.shape[0]),
+        }
+    return out
+
+
+def _keck_eof() -> dict[str, Any]:
+    """Static and adaptive EOF on the Keck tip/tilt telemetry (first half trains)."""
+    data = lf.telemetry.load_keck()
+    train, test = data.split(0.5)
+    errors = {}
+    for n_history in (3, 30):
+        adaptive = lf.EOF(lag=LAG, n_history=n_history, adapt=True).fit(train)
+        errors[f"eof-{n_history}"] = test.values - _static_copy(adaptive).predict(test)
+        errors[f"eof-{n_history} adaptive"] = test.values - adaptive.predict(test)
+    errors["integrator"] = test.values - lf.Integrator(lag=LAG).fit(train).predict(test)
+    scored = np.all([np.all(np.isfinite(e), axis=1) for e in errors.values()], axis=0)
+    base = np.mean(errors["integrator"][scored] ** 2, axis=0)
+    return {
+        "axes": list(test.names),
+        "frames": [train.n_frames, test.n_frames],
+        **{
+            k: np.sqrt(np.mean(e[scored] ** 2, axis=0) / base).tolist()
+            for k, e in errors.items()
+            if k != "integrator"
+        },
+    }
+
+
+def measure_eof(quick: bool) -> dict[str, Any]:
+    """The adaptive EOF's measurements, as plain values."""
+    return {
+        "eof_cases": [_eof_case(stem, turn, quick=quick) for stem, turn in CASES],
+        "eof_costs": _eof_costs(quick=quick),
+        "eof_keck": _keck_eof(),
+    }
+
+
 def measure(quick: bool) -> dict[str, Any]:
     """Every measurement of this module, as plain values."""
     return {
         "cases": [_case(stem, turn, quick=quick) for stem, turn in CASES],
         "costs": _costs(quick=quick),
         "background": _background(quick=quick),
+        **measure_eof(quick),
         "quick": quick,
     }
+
+
+def collect_eof(m: dict[str, Any]) -> list[BenchResult]:
+    """The adaptive EOF's results."""
+    results = []
+    for case in m.get("eof_cases", []):
+        for name in (k for k, _, _ in EOF_KINDS if k in case):
+            r = case[name]
+            a, s = r["adaptive"], r["static"]
+            results.append(
+                BenchResult(
+                    f"adaptive {name} back to <= 0.5x the integrator after the turn, "
+                    f"{case['case']} ({r['grid']} px)",
+                    a["recovery_s"],
+                    "s",
+                    "<= 2 s",
+                    a["recovery_s"] <= 2.0,
+                    f"ratio before {a['before']:.3f}, from 2 s after {a['after_2s']:.3f}; "
+                    f"static EOF {s['before']:.3f} before, {s['after_2s']:.3f} after (worst "
+                    f"window {s['worst_window']:.2f}); {r['n_refits']} refits of "
+                    f"{r['refit_cpu_s']:.2f} s CPU (median), alpha {r['alpha_median']:.0e} "
+                    f"(static {r['static_alpha']:.0e}), {r['failed_refits']} failed",
+                )
+            )
+    for name, c in m.get("eof_costs", {}).items():
+        ratio = c["amortised_us"] / c["static_step_us"]
+        results.append(
+            BenchResult(
+                f"adaptive {name} step over the static step, amortised ({c['grid']} px)",
+                ratio,
+                "x",
+                "<= 2",
+                ratio <= 2.0,
+                f"CPU per frame over {c.get('steps', 2000)} steps: static "
+                f"{c['static_step_us']:.0f} us "
+                f"(rank {c['static_rank']}), adaptive {c['amortised_us']:.0f} us with "
+                f"{c['n_refits']} refits; wall {c['static_step_wall_us']:.0f} and "
+                f"{c['amortised_wall_us']:.0f} us",
+            )
+        )
+        fps = c["period"] / c["refit_cpu_s"]
+        results.append(
+            BenchResult(
+                f"adaptive {name} refits keep up: period / refit CPU ({c['grid']} px)",
+                fps,
+                "frames/s",
+                ">= 2000",
+                fps >= RATE_HZ,
+                f"refit {c['refit_cpu_s']:.3f} s CPU ({c['refit_s']:.3f} s wall) every "
+                f"{c['period']} frames",
+            )
+        )
+    k = m.get("eof_keck")
+    if k:
+        for n_history in (3, 30):
+            static, adaptive = k[f"eof-{n_history}"], k[f"eof-{n_history} adaptive"]
+            worst = max(a / s for a, s in zip(adaptive, static, strict=True))
+            results.append(
+                BenchResult(
+                    f"Keck tip/tilt: adaptive over static EOF, n_history={n_history}",
+                    worst,
+                    "x",
+                    "<= 1",
+                    worst <= 1.0,
+                    f"over the integrator, {'/'.join(k['axes'])}: static "
+                    f"{static[0]:.3f} / {static[1]:.3f}, adaptive {adaptive[0]:.3f} / "
+                    f"{adaptive[1]:.3f} (worse axis shown)",
+                )
+            )
+    return results
 
 
 def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchResult]:
@@ -281,6 +489,7 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
         )
     )
     b = m["background"]
+    results += collect_eof(m)
     results.append(
         BenchResult(
             "background refits at a 2 kHz frame clock: back to <= 0.5x after the turn",
@@ -300,9 +509,39 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
 
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
-    measured = measure(quick)
-    if "--json" in sys.argv:
-        path = Path(sys.argv[sys.argv.index("--json") + 1])
-        path.write_text(json.dumps(measured, indent=1) + "\n")
-    for r in collect(quick, measured):
-        print(r)
+    path = Path(sys.argv[sys.argv.index("--json") + 1]) if "--json" in sys.argv else None
+    if "--eof-only" in sys.argv:
+        # Parts in turn, each merged into the JSON as soon as measured (a loaded machine
+        # may not finish them all); --eof-cases N and --eof-kinds local|global restrict.
+        n_cases = (
+            int(sys.argv[sys.argv.index("--eof-cases") + 1]) if "--eof-cases" in sys.argv else 3
+        )
+        kinds = EOF_KINDS
+        if "--eof-kinds" in sys.argv:
+            wanted = sys.argv[sys.argv.index("--eof-kinds") + 1]
+            kinds = tuple(k for k in EOF_KINDS if k[0].startswith(wanted))
+        steps = (
+            int(sys.argv[sys.argv.index("--eof-steps") + 1]) if "--eof-steps" in sys.argv else 2000
+        )
+        measured = {"eof_cases": [], "eof_costs": {}}
+
+        def save() -> None:
+            if path is not None:
+                old = json.loads(path.read_text())
+                path.write_text(json.dumps({**old, **measured}, indent=1) + "\n")
+
+        for stem, turn in CASES[:n_cases]:
+            measured["eof_cases"].append(_eof_case(stem, turn, quick=quick, kinds=kinds))
+            save()
+        measured["eof_costs"] = _eof_costs(quick=quick, kinds=kinds, steps=steps)
+        save()
+        measured["eof_keck"] = _keck_eof()
+        save()
+        for r in collect_eof(measured):
+            print(r)
+    else:
+        measured = measure(quick)
+        if path is not None:
+            path.write_text(json.dumps(measured, indent=1) + "\n")
+        for r in collect(quick, measured):
+            print(r)

@@ -52,6 +52,15 @@ PREDICTOR_FACTORIES: dict[str, Callable[[int], lf.Predictor]] = {
     # radius 0 (each pixel / mode from its own history) is the local form valid on both
     # Screens and Modes; tests/test_eof.py checks the causality of radius 2 on screens.
     "eof-local": lambda lag: lf.EOF(lag=lag, n_history=3, local_radius=0),
+    # Refits every 128 (global) or 64 frames, before and after the perturbed frame: the
+    # global one re-selects alpha at each (the default), the local one keeps the static
+    # alpha. A fixed static alpha spares the static selection, which "eof" covers.
+    "eof-adaptive": lambda lag: lf.EOF(
+        lag=lag, n_history=3, alpha=1e-3, alpha_scale="relative", adapt={"period": 128}
+    ),
+    "eof-local-adaptive": lambda lag: lf.EOF(
+        lag=lag, n_history=3, local_radius=0, adapt={"period": 64}
+    ),
 }
 
 N_FRAMES = 2200  # long enough for PFC's Welch windows (nperseg 1024) in training

@@ -26,6 +26,84 @@ def seconds(value: float) -> str:
     return "never" if math.isinf(value) else f"{value:.2f}"
 
 
+def eof_tables(m: dict) -> str:
+    """The adaptive EOF's tables (empty before ``bench_adaptive.py`` measured them)."""
+    if "eof_cases" not in m:
+        return ""
+    rows = []
+    for case in m["eof_cases"]:
+        for kind in (k for k in ("local EOF", "global EOF") if k in case):
+            r = case[kind]
+            for name in ("static", "adaptive"):
+                x = r[name]
+                rows.append(
+                    [
+                        f"{case['case']} ({r['grid']} px)",
+                        f"{name} {kind}",
+                        f"{x['before']:.3f}",
+                        f"{x['after_2s']:.3f}",
+                        f"{x['worst_window']:.3f}",
+                        seconds(x["recovery_s"]),
+                        f"{r['refit_cpu_s']:.2f}" if name == "adaptive" else "-",
+                    ]
+                )
+    table = list_table(
+        [
+            "case",
+            "predictor",
+            "before the turn",
+            "from 2 s after",
+            "worst 500-frame window",
+            "back to <= 0.5x after (s)",
+            "refit (s CPU)",
+        ],
+        rows,
+        "20 20 12 12 12 12 12",
+    )
+    cost_rows = []
+    for kind, c in m["eof_costs"].items():
+        cost_rows.append(
+            [
+                f"{kind} ({c['grid']} px)",
+                f"{c['static_step_us']:.0f} us",
+                f"{c['amortised_us']:.0f} us ({c['amortised_us'] / c['static_step_us']:.2f}x)",
+                f"{c['refit_cpu_s']:.3f} s per {c['period']} frames "
+                f"({c['period'] / c['refit_cpu_s']:.0f} frames/s)",
+            ]
+        )
+    costs = list_table(
+        ["EOF", "static step", "adaptive step with its refits", "refit, CPU"],
+        cost_rows,
+        "22 18 30 30",
+    )
+    k = m.get("eof_keck", {"axes": [], "frames": [0, 0]})
+    keck = list_table(
+        ["EOF", *(f"{axis} / integrator" for axis in k["axes"])],
+        [
+            [name, *(f"{v:.3f}" for v in values)]
+            for name, values in k.items()
+            if name not in ("axes", "frames")
+        ],
+        "40 30 30",
+    )
+    n_train, n_test, t0 = m["eof_cases"][0]["frames"]
+    n_steps = max((c.get("steps", 2000) for c in m["eof_costs"].values()), default=0)
+    return (
+        f"Adaptive EOF (``adapt=True``) beside the static EOF of the same fit, seed 1, "
+        f"{n_train} training and {n_test} test frames, the turn after {t0} of them; the "
+        "local EOF (radius 2) on 48 x 48 screens, the global one (where measured) on "
+        "24 x 24 screens of the same atmosphere; cases not listed were not measured:\n\n"
+        + table
+        + "\nAdaptive EOF costs (single-14, steady wind, "
+        + f"{n_steps} steps, CPU time of the thread):\n\n"
+        + costs
+        + f"\nKeck tip/tilt telemetry ({k['frames'][0]} training, {k['frames'][1]} test "
+        "frames), residual RMS over the integrator's:\n\n"
+        + keck
+        + "\nThe adaptive PFC and the supervisor:\n\n"
+    )
+
+
 def main() -> None:
     m = json.loads(SOURCE.read_text())
     rows = []
@@ -83,6 +161,7 @@ def main() -> None:
     )
     text = (
         HEADER
+        + eof_tables(m)
         + f"Residual RMS over the integrator's, seed 1, {n_train} training and {n_test} test "
         f"frames, the turn after {t0} of them:\n\n"
         + table

@@ -1,9 +1,11 @@
-"""Choose the defaults of the adaptive PFC and the supervisor on validation seeds.
+"""Choose the defaults of the adaptive PFC, the supervisor and the adaptive EOF on
+validation seeds.
 
-Writes ``docs/_generated/adaptive_validation.rst``, which the adaptive page
-(``docs/user_guide/adaptive.rst``) includes. The benchmark (``benchmarks/bench_adaptive.py``)
-reports seed 1; this script uses seeds 11 and 12 only. Run from the repository root (about
-ten minutes on two cores)::
+Writes ``docs/_generated/adaptive_validation.rst`` (PFC and supervisor) and, with
+``--eof``, ``docs/_generated/adaptive_validation_eof.rst`` (the adaptive EOF, a few
+minutes), which the adaptive page (``docs/user_guide/adaptive.rst``) includes. The
+benchmark (``benchmarks/bench_adaptive.py``) reports seed 1; this script uses seeds 11
+and 12 only. Run from the repository root (about ten minutes on two cores)::
 
     MPLBACKEND=Agg python docs/_scripts/adaptive_validation.py
 
@@ -20,6 +22,9 @@ after 2000 of them (1 s); lag 2, residual RMS over the inner 7 m.
    :class:`lqgfourier.Supervised` measures them), for a grid of window, thresholds and
    dwell; the worst window of 500 frames over the integrator, and the ratio over the
    whole test.
+3. Adaptive EOF (``--eof``): local (radius 2) and global, for each forgetting factor,
+   refit period and alpha re-selection, the same scores as for the PFC and the CPU time
+   of a refit.
 """
 
 from __future__ import annotations
@@ -206,5 +211,104 @@ def main() -> None:
     print(text)
 
 
+EOF_OUT = ROOT / "docs" / "_generated" / "adaptive_validation_eof.rst"
+EOF_OPTIONS = {
+    "local": [
+        {"factor": f, "period": p, "reselect": False}
+        for f, p in itertools.product((0.998, 0.999), (250, 500))
+    ],
+    "global": [{"factor": 0.998, "period": 500, "reselect": True}],
+}
+DEFAULT_EOF = {"factor": 0.998, "period": 500}
+
+
+def warm(rms: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """The EOF's RMS with its n_history - 1 extra warm-up frames scored as the integrator's
+    (so that the sliding windows start where the integrator's do)."""
+    return np.where(np.isnan(rms), base, rms)
+
+
+def eof_case(stem: str, seed: int) -> list[list[str]]:
+    train, test = screens(stem, seed)
+    inner = test.inner_mask(7.0)
+    truth = np.asarray(test.phase)
+    base = pupil_rms(truth, lf.Integrator(lag=LAG).fit(train).predict(test), inner)
+    rows = []
+
+    def ratio(rms: np.ndarray, lo: int, hi: int | None) -> str:
+        return f"{np.nanmean(rms[lo:hi]) / np.nanmean(base[lo:hi]):.3f}"
+
+    for kind, radius in (("local", 2), ("global", None)):
+        fitted = lf.EOF(lag=LAG, local_radius=radius, adapt={"factor": 0.998}).fit(train)
+        tiles = None if radius is None else lf.eof.square_tiles(np.asarray(train.pupil), radius)
+        fitted.adapt = None  # the same fit, static (no refit needed)
+        static = warm(pupil_rms(truth, fitted.predict(test), inner), base)
+        rows.append(
+            [
+                f"{stem}, seed {seed}",
+                f"{kind}: static",
+                ratio(static, LAG, T0),
+                "-",
+                f"{recovery_s(static, base):.2f}",
+                ratio(static, T0 + 2000, None),
+                "-",
+            ]
+        )
+        for options in EOF_OPTIONS[kind]:
+            opts = lf.eof.Forgetting(**options)
+            fitted.forgetting_ = lf.eof.start_forgetting(
+                train.phase, mask=train.pupil, options=opts, fitted=fitted, tiles=tiles
+            )
+            fitted.adapt = opts
+            rms = warm(pupil_rms(truth, fitted.predict(test), inner), base)
+            log = fitted.adaptation_
+            mark = " (default)" if {k: options[k] for k in DEFAULT_EOF} == DEFAULT_EOF else ""
+            name = f"{options['factor']}, {options['period']}, {options['reselect']}{mark}"
+            rows.append(
+                [
+                    f"{stem}, seed {seed}",
+                    f"{kind}: {name}",
+                    ratio(rms, LAG, T0),
+                    f"{np.median(log.alpha):.0e}",
+                    f"{recovery_s(rms, base):.2f}",
+                    ratio(rms, T0 + 2000, None),
+                    f"{np.median(log.cpu_seconds):.2f}",
+                ]
+            )
+            print(stem, seed, kind, name, rows[-1][2:], flush=True)
+    return rows
+
+
+def eof_main() -> None:
+    clock = time.perf_counter()
+    rows: list[list[str]] = []
+    for stem, seed in itertools.product(STEMS, SEEDS):
+        rows += eof_case(stem, seed)
+    table = list_table(
+        [
+            "case",
+            "EOF: factor, period, reselect",
+            "before the turn",
+            "median alpha (relative)",
+            "back to <= 0.5x after (s)",
+            "ratio from 1 s after the turn",
+            "refit (s CPU)",
+        ],
+        rows,
+        "16 26 10 12 12 12 12",
+    )
+    text = (
+        HEADER + "Adaptive EOF, validation seeds 11 and 12 (ratios to the integrator; the "
+        "static row is the filter fitted once):\n\n"
+        + table
+        + f"\nMeasured by ``docs/_scripts/adaptive_validation.py --eof`` on {source_state()}, "
+        f"in {time.perf_counter() - clock:.0f} s.\n"
+    )
+    EOF_OUT.write_text(text)
+    print(text)
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    eof_main() if "--eof" in sys.argv else main()

@@ -2,9 +2,18 @@
 solutions, the choice of the regularisation.
 """
 
+from .adaptive_run import ForgettingLog, ForgettingRun, ForgettingStart, start_forgetting
 from .cvxpy_form import CvxpyRidge, fit_cvxpy
 from .eigen import RidgeSpectrum, partial_spectrum, ridge_spectrum, sample_spectrum
 from .fitting import fit_global_ridge, fit_local_ridge
+from .forgetting import (
+    DecayedEquations,
+    Forgetting,
+    decayed_normal_equations,
+    forgetting_options,
+    select_alpha,
+    solve_decayed,
+)
 from .geometry import neighbor_indices, square_tiles
 from .normal_equations import (
     HoldoutSplit,
@@ -35,6 +44,11 @@ __all__ = [
     "DEFAULT_ALPHAS",
     "RANK_TOLERANCE",
     "CvxpyRidge",
+    "DecayedEquations",
+    "Forgetting",
+    "ForgettingLog",
+    "ForgettingRun",
+    "ForgettingStart",
     "HoldoutSplit",
     "LocalNormalEquations",
     "NormalEquations",
@@ -42,9 +56,11 @@ __all__ = [
     "RidgeSelection",
     "RidgeSpectrum",
     "RidgeSystems",
+    "decayed_normal_equations",
     "fit_cvxpy",
     "fit_global_ridge",
     "fit_local_ridge",
+    "forgetting_options",
     "gcv_curves",
     "grouped_lagged_products",
     "history_normal_equations",
@@ -64,8 +80,11 @@ __all__ = [
     "ridge_spectrum",
     "ridge_systems",
     "sample_spectrum",
+    "select_alpha",
+    "solve_decayed",
     "solve_ridge",
     "solve_ridge_batched",
     "spectral_coef",
     "square_tiles",
+    "start_forgetting",
 ]

@@ -17,7 +17,18 @@ from ..core.realform import real_transfer_function
 if TYPE_CHECKING:
     import control
 
-__all__ = ["compile_filter", "fir_blocks", "fir_transfer_function", "mode_fir"]
+__all__ = [
+    "compile_filter",
+    "fir_blocks",
+    "fir_matrix_transfer_function",
+    "fir_response_matrix",
+    "fir_transfer_function",
+    "mode_fir",
+]
+
+
+# fir_response_matrix refuses to allocate more complex values than this (1.6 GB).
+_MAX_RESPONSE_ELEMENTS = 100_000_000
 
 
 def compile_filter(
@@ -154,3 +165,56 @@ def fir_transfer_function(h: np.ndarray, dt: float) -> control.TransferFunction:
     if not np.iscomplexobj(h):
         return control.tf(list(np.real(h)), list(den), dt)
     return real_transfer_function(np.asarray(h), den, dt)
+
+
+def fir_response_matrix(blocks: np.ndarray, freqs_hz: np.ndarray, dt: float) -> np.ndarray:
+    """``H(f) = sum_j F_j exp(-2 pi i f dt j)`` of dense FIR blocks.
+
+    Parameters
+    ----------
+    blocks : ndarray, shape (n_history, p, p)
+        From :func:`fir_blocks`.
+    freqs_hz : ndarray, shape (n_freq,)
+        Frequencies in Hz.
+    dt : float
+        Frame time in seconds.
+
+    Returns
+    -------
+    ndarray, shape (n_freq, p, p), complex
+
+    Raises
+    ------
+    ValueError
+        If the result would exceed 1e8 values.
+    """
+    p = blocks.shape[1]
+    if freqs_hz.size * p * p > _MAX_RESPONSE_ELEMENTS:
+        raise ValueError(
+            f"the response matrix would hold {freqs_hz.size * p * p} values for {p} "
+            "features; pass fewer frequencies or use frequency_response(f, mode=...)"
+        )
+    phase = np.exp(-2j * np.pi * np.outer(freqs_hz, np.arange(blocks.shape[0])) * dt)
+    return np.einsum("fj,jab->fab", phase, blocks)
+
+
+def fir_matrix_transfer_function(blocks: np.ndarray, dt: float) -> control.TransferFunction:
+    """Real dense FIR blocks as one MIMO python-control model.
+
+    Parameters
+    ----------
+    blocks : ndarray, shape (n_history, p, p)
+        From :func:`fir_blocks` (real).
+    dt : float
+        Frame time in seconds.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
+    import control
+
+    n_history, p = blocks.shape[0], blocks.shape[1]
+    den = [1.0] + [0.0] * (n_history - 1)
+    num = [[list(blocks[:, a, b]) for b in range(p)] for a in range(p)]
+    return control.tf(num, [[den] * p for _ in range(p)], dt)

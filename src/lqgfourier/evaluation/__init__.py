@@ -18,11 +18,13 @@ from .contrast import (
 )
 from .noise import add_wfs_noise, noise_sigma, signal_rms
 from .open_loop import ReplayResult, ReplaySummary, replay, score
+from .optimum import ModeOptimum, exact_optimum
 
 __all__ = [
     "ContrastCurve",
     "CoronagraphImage",
     "ModeBound",
+    "ModeOptimum",
     "ReplayResult",
     "ReplaySummary",
     "add_wfs_noise",
@@ -31,6 +33,7 @@ __all__ = [
     "contrast_curve",
     "contrast_curves",
     "coronagraph_image",
+    "exact_optimum",
     "mode_prediction_bound",
     "noise_sigma",
     "prediction_bound",

@@ -11,6 +11,17 @@ from .battle import (
 )
 from .curves import SweepCurve, sweep_curves
 from .learning_curve import TrainingCurve, eof_training_curve
+from .realistic import (
+    REALISTIC,
+    REALISTIC_PREDICTORS,
+    PredictorEntry,
+    RealisticOutcome,
+    RealisticResult,
+    RealisticSizes,
+    realistic_predictors,
+    run_realistic,
+    running_ratio,
+)
 from .run import run_one, simulate_truth
 from .spec import LAG_RANGE, LOOPS, METRICS, RunSpec, row_columns, run_key
 from .study import STUDY_CODE_FACTS, STUDY_RESULTS
@@ -30,12 +41,18 @@ __all__ = [
     "LOOPS",
     "METRICS",
     "PRESETS",
+    "REALISTIC",
+    "REALISTIC_PREDICTORS",
     "STUDY_CODE_FACTS",
     "STUDY_RESULTS",
     "STUDY_TELEMETRY",
     "AtmosphereOutcome",
     "BattleResult",
     "BattleSizes",
+    "PredictorEntry",
+    "RealisticOutcome",
+    "RealisticResult",
+    "RealisticSizes",
     "RunSpec",
     "SweepConfig",
     "SweepCurve",
@@ -46,12 +63,15 @@ __all__ = [
     "eof_training_curve",
     "load_sweep_config",
     "read_sweep_csv",
+    "realistic_predictors",
     "row_columns",
     "run_battle",
     "run_key",
     "run_one",
+    "run_realistic",
     "run_sweep",
     "run_telemetry_battle",
+    "running_ratio",
     "simulate_truth",
     "sweep_config_from_dict",
     "sweep_curves",

@@ -2,6 +2,7 @@
 
 from .maps import plot_margin_map, plot_rejection_map
 from .movie import movie_frames, plot_residual_panels, write_residual_movie
+from .realistic import plot_bound_bars, plot_running_ratio
 from .responses import plot_bode, plot_nyquist
 from .selection import plot_eof_ranks, plot_eof_selection
 from .spectra import plot_psd_peaks
@@ -12,6 +13,7 @@ from .training import plot_training_curve
 __all__ = [
     "movie_frames",
     "plot_bode",
+    "plot_bound_bars",
     "plot_contrast_curves",
     "plot_eof_ranks",
     "plot_eof_selection",
@@ -21,6 +23,7 @@ __all__ = [
     "plot_rejection_map",
     "plot_residual_panels",
     "plot_rms_time",
+    "plot_running_ratio",
     "plot_sweep",
     "plot_training_curve",
     "save_sweep_plot",

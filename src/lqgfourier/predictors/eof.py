@@ -20,20 +20,22 @@ core is :mod:`lqgfourier.eof`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ..core.data import DataSet, Screens
-from ..core.validation import check_int, check_positive
+from ..core.validation import check_int
+from ..eof import adaptive_run
+from ..eof import filter as fir
 from ..eof.cvxpy_form import fit_cvxpy
-from ..eof.filter import compile_filter, fir_blocks, fir_transfer_function, mode_fir
 from ..eof.fitting import fit_global_ridge, fit_local_ridge
+from ..eof.forgetting import Forgetting
 from ..eof.geometry import neighbor_indices, square_tiles
+from ..eof.options import checked_options
 from ..eof.products import DEFAULT_CHUNK
 from ..eof.records import RidgeFit, RidgeSelection
-from ..eof.selection import check_history, check_selection
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -45,10 +47,6 @@ __all__ = ["EOF"]
 # Above this many unknowns the cvxpy formulation is refused (it would take minutes to
 # hours and tens of GB); the closed form does the same problem in seconds.
 _CVXPY_MAX_VARIABLES = 200_000
-
-
-# frequency_response_matrix refuses to allocate more complex values than this (1.6 GB).
-_MAX_RESPONSE_ELEMENTS = 100_000_000
 
 
 class EOF(BasePredictor):
@@ -89,11 +87,13 @@ class EOF(BasePredictor):
     target : {"auto", "absolute", "increment"}, optional
         Regression target (default ``"auto"``: chosen by the criterion with
         ``alpha="auto"``; the absolute form, the study's, with a numeric ``alpha``).
-    criterion : {"holdout", "gcv"}, optional
-        What ``"auto"`` minimises (default ``"holdout"``): the error on the last
-        ``holdout`` of the training frames of a filter fitted on the others, or
-        generalised cross-validation on all of them (which treats neighbouring frames as
-        independent and under-regularises; see the EOF guide).
+    criterion : {"auto", "holdout", "gcv"}, optional
+        What ``"auto"`` minimises: the error on the last ``holdout`` of the training
+        frames of a filter fitted on the others, or generalised cross-validation on all of
+        them (which treats neighbouring frames as independent and under-regularises with
+        few samples per feature). Default ``"auto"``: GCV for a global EOF with at least
+        :data:`lqgfourier.eof.fitting.GCV_SAMPLES_PER_FEATURE` training samples per
+        feature, the hold-out otherwise (see the EOF guide).
     holdout : float, optional
         Fraction of the training frames in the validation block, in (0, 1); default 0.2.
     alphas : sequence of float, optional
@@ -130,6 +130,11 @@ class EOF(BasePredictor):
         4096): bounds the temporaries to ``chunk x n_features`` values.
     progress : bool, optional
         A tqdm progress bar over the training frames in :meth:`fit` (default False).
+    adapt : None, bool, mapping or lqgfourier.eof.Forgetting, optional
+        None (default): static. Otherwise exponentially forgetting normal equations,
+        refitted every ``period`` frames in :meth:`predict` and :meth:`step` from measured
+        frames only (:mod:`lqgfourier.eof.forgetting`); True: the default options. A new
+        period or alpha, or None, needs no refit (from the next predict or reset).
 
     Attributes
     ----------
@@ -150,6 +155,8 @@ class EOF(BasePredictor):
         With ``alpha="auto"``: the criterion curves and the choices
         (:class:`lqgfourier.eof.RidgeSelection`; :func:`lqgfourier.plot_eof_selection`
         draws them).
+    adaptation_ : lqgfourier.eof.ForgettingLog
+        With ``adapt``: the refits of the last :meth:`predict`.
     n_history_ : int
         History length fitted.
     n_features_ : int
@@ -204,7 +211,7 @@ class EOF(BasePredictor):
         alpha: float | Literal["auto"] = "auto",
         alpha_scale: Literal["absolute", "relative"] = "absolute",
         target: Literal["auto", "absolute", "increment"] = "auto",
-        criterion: Literal["holdout", "gcv"] = "holdout",
+        criterion: Literal["auto", "holdout", "gcv"] = "auto",
         holdout: float = 0.2,
         alphas: Sequence[float] | None = None,
         rank: int | Literal["auto"] | None = "auto",
@@ -215,6 +222,7 @@ class EOF(BasePredictor):
         dtype: Any = np.float64,
         chunk: int = DEFAULT_CHUNK,
         progress: bool = False,
+        adapt: bool | Mapping[str, Any] | Forgetting | None = None,
     ) -> None:
         self.lag = lag
         self.n_history = n_history
@@ -232,52 +240,11 @@ class EOF(BasePredictor):
         self.dtype = dtype
         self.chunk = chunk
         self.progress = progress
+        self.adapt = adapt
 
     # -- hyperparameters -------------------------------------------------------------------
     def _validated(self) -> dict[str, Any]:
-        auto = isinstance(self.alpha, str) and self.alpha == "auto"
-        out: dict[str, Any] = {
-            "lag": self._validated_lag(),
-            "n_history": check_history(self.n_history, auto=auto),
-            "alpha": "auto" if auto else check_positive(self.alpha, "alpha", allow_zero=True),
-            "chunk": check_int(self.chunk, "chunk", minimum=1),
-            "l1": check_positive(self.l1, "l1", allow_zero=True),
-        }
-        for name, value, allowed in (
-            ("alpha_scale", self.alpha_scale, ("absolute", "relative")),
-            ("target", self.target, ("auto", "absolute", "increment")),
-            ("criterion", self.criterion, ("holdout", "gcv")),
-            ("solver", self.solver, ("cholesky", "cvxpy")),
-        ):
-            if value not in allowed:
-                raise ValueError(
-                    f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}"
-                )
-        check_selection(self.holdout, self.alphas)
-        if self.rank not in (None, "auto"):
-            check_int(self.rank, "rank", minimum=1)
-            if self.local_radius is not None:
-                raise ValueError("rank applies to the global EOF; use rank=None with local_radius")
-        if self.local_radius is not None:
-            check_int(self.local_radius, "local_radius", minimum=0)
-        out["max_gain"] = (
-            None if self.max_gain is None else check_positive(self.max_gain, "max_gain")
-        )
-        if self.solver == "cholesky" and (out["l1"] > 0 or out["max_gain"] is not None):
-            raise ValueError("l1 and max_gain need solver='cvxpy'; the closed form has neither")
-        if self.solver == "cvxpy" and (auto or self.target == "increment"):
-            raise ValueError(
-                "solver='cvxpy' takes a numeric alpha and the absolute target; pass e.g. "
-                "alpha=1.0 and target='absolute', or use solver='cholesky'"
-            )
-        try:
-            dtype = np.dtype(self.dtype)
-        except TypeError:
-            dtype = None
-        if dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
-            raise ValueError(f"dtype must be numpy.float64 or numpy.float32, got {self.dtype!r}")
-        out["dtype"] = dtype
-        return out
+        return checked_options(**{**self.get_params(), "lag": self._validated_lag()})
 
     def _check_params(self) -> None:
         self._validated()
@@ -318,6 +285,18 @@ class EOF(BasePredictor):
         self.rank_ = None if self.factors_ is None else int(self.factors_[0].shape[1])
         self._lag = params["lag"]  # predict uses the lag the filter was fitted for
         self._compile()
+        self.forgetting_ = (
+            None
+            if params["adapt"] is None
+            else adaptive_run.start_forgetting(
+                frames,
+                mask=mask,
+                options=params["adapt"],
+                fitted=self,
+                tiles=None if self.neighbors_ is None else self._geometry(mask)[1],
+                chunk=params["chunk"],
+            )
+        )
 
     def _geometry(self, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         if mask is None:  # Modes, radius 0: each mode is its own only neighbour
@@ -402,7 +381,7 @@ class EOF(BasePredictor):
             )
             self._filter = None
             return
-        self._filter = compile_filter(self.coef_, self.neighbors_, self.n_history_, cdtype)
+        self._filter = fir.compile_filter(self.coef_, self.neighbors_, self.n_history_, cdtype)
 
     def _ensure_compiled(self) -> None:
         if np.dtype(self.dtype) != self._compiled_for:
@@ -443,6 +422,14 @@ class EOF(BasePredictor):
             return out
         if self.kind_ == "screens":
             out[first:] = 0.0
+        start = adaptive_run.run_start(self.forgetting_, self.adapt)
+        if start is not None:  # adaptive: refits along the frames, from measured ones only
+            run = adaptive_run.ForgettingRun(start, dtype=self._dtype)
+            pred = run.predict(self._features(data.array))
+            self.adaptation_ = run.log()
+            rows = slice(first, None)
+            out[(rows, self.pupil_) if self.kind_ == "screens" else rows] = pred
+            return out
         chunk = check_int(self.chunk, "chunk", minimum=1)
         # t is the newest history frame; its prediction goes to t + lag.
         for c0 in range(n - 1, n_frames - lag, chunk):
@@ -459,30 +446,56 @@ class EOF(BasePredictor):
         # NaN until n_history frames have been pushed; then what predict gives.
         self._ensure_compiled()
         x = frame[self.pupil_] if self.kind_ == "screens" else frame
-        # The buffer is the stacked history [x(t), x(t-1), ...]: shift by one frame.
-        buffer = self._buffer
-        buffer[self.n_features_ :] = buffer[: -self.n_features_].copy()
-        buffer[: self.n_features_] = x
-        self._n_pushed += 1
+        y = self._static_step(x) if self._online is None else self._online.step(x)
         dtype = np.result_type(frame.dtype, self._dtype, np.float64)
-        if self._n_pushed < self.n_history_:
+        if y is None:
             return np.full(self.frame_shape_, np.nan, dtype=dtype)
-        if self._lowrank is not None:
-            u, w, identity = self._lowrank
-            y = u @ (w @ buffer)
-            if identity:
-                y += buffer[: self.n_features_]
-        else:
-            y = self._filter @ buffer
         if self.kind_ == "screens":
             out = np.zeros(self.frame_shape_, dtype=dtype)
             out[self.pupil_] = y
             return out
         return y.astype(dtype)
 
+    def _static_step(self, x: np.ndarray) -> np.ndarray | None:
+        # The buffer is the stacked history [x(t), x(t-1), ...]: shift by one frame.
+        buffer = self._buffer
+        buffer[self.n_features_ :] = buffer[: -self.n_features_].copy()
+        buffer[: self.n_features_] = x
+        self._n_pushed += 1
+        if self._n_pushed < self.n_history_:
+            return None
+        if self._lowrank is None:
+            return np.asarray(self._filter @ buffer)
+        u, w, identity = self._lowrank
+        y = u @ (w @ buffer)
+        return y + buffer[: self.n_features_] if identity else y
+
     def _reset(self) -> None:
         self._buffer = np.zeros(self.n_history_ * self.n_features_, dtype=self._dtype)
         self._n_pushed = 0
+        start = adaptive_run.run_start(self.forgetting_, self.adapt)
+        self._online = (
+            None if start is None else adaptive_run.ForgettingRun(start, dtype=self._dtype)
+        )
+
+    @property
+    def online_adaptation_(self) -> adaptive_run.ForgettingLog:
+        """The refits of the :meth:`step` calls since the last reset (adaptive EOF)."""
+        run = getattr(self, "_online", None)
+        if run is None:
+            raise AttributeError("online_adaptation_ exists for an adaptive EOF after fit")
+        return run.log()
+
+    def replay_info(self) -> dict[str, Any]:
+        """The refit frames of the last :meth:`predict` (adaptive EOF), for replay reports.
+
+        Returns
+        -------
+        dict
+            ``refit_frames`` (list); empty for a static EOF or before any prediction.
+        """
+        log = None if self.adapt in (None, False) else getattr(self, "adaptation_", None)
+        return {} if log is None else {"refit_frames": log.refit_frames.tolist()}
 
     # -- frequency domain ------------------------------------------------------------------
     def fir_coefficients(self) -> np.ndarray:
@@ -496,7 +509,7 @@ class EOF(BasePredictor):
         ndarray, shape (n_history, p, p)
         """
         self._check_fitted()
-        return fir_blocks(self.coef_, self.neighbors_, self.n_history_)
+        return fir.fir_blocks(self.coef_, self.neighbors_, self.n_history_)
 
     def mode_coefficients(self, mode: ModeLike) -> np.ndarray:
         """The per-mode FIR coefficients ``h_j`` of ``H(z) = sum_j h_j z^-j``.
@@ -518,10 +531,10 @@ class EOF(BasePredictor):
         checked = self._model_mode(mode, "screen")
         if isinstance(checked, int):
             return self.fir_coefficients()[:, checked, checked]
-        return mode_fir(self.coef_, self.neighbors_, self.n_history_, self.pupil_, checked)
+        return fir.mode_fir(self.coef_, self.neighbors_, self.n_history_, self.pupil_, checked)
 
     def _transfer_function(self, mode: ModeLike) -> control.TransferFunction:
-        return fir_transfer_function(self.mode_coefficients(mode), self.dt_)
+        return fir.fir_transfer_function(self.mode_coefficients(mode), self.dt_)
 
     def frequency_response(self, freqs_hz: np.ndarray, *, mode: ModeLike) -> np.ndarray:
         """Complex ``H(exp(2 pi i f dt))`` of one mode.
@@ -563,15 +576,7 @@ class EOF(BasePredictor):
         """
         self._check_fitted()
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-        p = self.n_features_
-        if freqs.size * p * p > _MAX_RESPONSE_ELEMENTS:
-            raise ValueError(
-                f"the response matrix would hold {freqs.size * p * p} values for {p} "
-                "features; pass fewer frequencies or use frequency_response(f, mode=...)"
-            )
-        blocks = self.fir_coefficients()
-        phase = np.exp(-2j * np.pi * np.outer(freqs, np.arange(self.n_history_)) * self.dt_)
-        return np.einsum("fj,jab->fab", phase, blocks)
+        return fir.fir_response_matrix(self.fir_coefficients(), freqs, self.dt_)
 
     def transfer_function_matrix(self) -> control.TransferFunction:
         """The MIMO filter as one python-control model (real Modes, at most 16 modes).
@@ -591,10 +596,4 @@ class EOF(BasePredictor):
                 "transfer_function_matrix needs real Modes with at most 16 modes; use "
                 "frequency_response_matrix for other systems"
             )
-        import control
-
-        blocks = self.fir_coefficients()
-        p = self.n_features_
-        den = [1.0] + [0.0] * (self.n_history_ - 1)
-        num = [[list(blocks[:, a, b]) for b in range(p)] for a in range(p)]
-        return control.tf(num, [[den] * p for _ in range(p)], self.dt_)
+        return fir.fir_matrix_transfer_function(self.fir_coefficients(), self.dt_)

@@ -2,6 +2,7 @@
 
 from .battle_report import PSD_MODES, REJECTION_MODE, write_battle_report, write_telemetry_report
 from .provenance import DEFAULT_PACKAGES, package_versions, source_commit
+from .realistic_report import write_realistic_report
 from .report import Report, ReportPaths, markdown_to_html
 
 __all__ = [
@@ -14,5 +15,6 @@ __all__ = [
     "package_versions",
     "source_commit",
     "write_battle_report",
+    "write_realistic_report",
     "write_telemetry_report",
 ]

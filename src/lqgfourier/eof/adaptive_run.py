@@ -1,0 +1,418 @@
+"""The runs of the adaptive EOF: its start, its refits along the frames, and ``step``.
+
+A fitted ``lf.EOF(adapt=...)`` keeps a :class:`ForgettingStart` (the weighted normal
+equations of its training frames and the static filter); each :meth:`~lqgfourier.EOF.predict`
+and each :meth:`~lqgfourier.EOF.reset` starts a :class:`ForgettingRun` from it, which adds
+the samples of every ``period`` frames to the equations of :mod:`lqgfourier.eof.forgetting`
+and refits, using only samples whose target has been measured.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from .filter import compile_filter
+from .forgetting import (
+    DecayedEquations,
+    Forgetting,
+    decayed_normal_equations,
+    forgetting_options,
+    select_alpha,
+    solve_decayed,
+)
+from .products import DEFAULT_CHUNK
+from .ridge import regularisation
+
+__all__ = [
+    "ForgettingLog",
+    "ForgettingRun",
+    "ForgettingStart",
+    "run_start",
+    "start_forgetting",
+    "with_options",
+]
+
+# Samples older than this fraction of the newest one's weight are left out of a fit.
+_NEGLIGIBLE = 1e-18
+
+
+@dataclass(frozen=True, eq=False)
+class ForgettingStart:
+    """The state an adaptive EOF starts each run from (``EOF.forgetting_``).
+
+    Attributes
+    ----------
+    options : Forgetting
+        The options.
+    equations : DecayedEquations
+        The weighted normal equations of the training frames (the newest weighs 1).
+    coef : ndarray
+        The static fit's filter (absolute form), used until the first refit.
+    neighbors, tiles : ndarray of int or None
+        Local EOF geometry; None for the global EOF.
+    lag, n_history : int
+        The regression's geometry.
+    form : {"absolute", "increment"}
+        The target form of the refits (the static fit's).
+    alpha : float
+        Relative regularisation of the refits.
+    """
+
+    options: Forgetting
+    equations: DecayedEquations
+    coef: np.ndarray
+    neighbors: np.ndarray | None
+    tiles: np.ndarray | None
+    lag: int
+    n_history: int
+    form: str
+    alpha: float
+
+
+def start_forgetting(
+    frames: Any,
+    *,
+    mask: np.ndarray | None,
+    options: Forgetting,
+    fitted: Any,
+    tiles: np.ndarray | None,
+    chunk: int = DEFAULT_CHUNK,
+) -> ForgettingStart:
+    """The start of the adaptive runs of a fitted EOF.
+
+    Parameters
+    ----------
+    frames : array_like, shape (n_frames, p) or ``(n_frames, *mask.shape)``
+        Training frames; only those whose weight is not negligible are read.
+    mask : ndarray of bool or None
+        Features of image frames (the pupil).
+    options : Forgetting
+        The options.
+    fitted : lqgfourier.EOF
+        The static fit (closed form): its ``coef_``, ``alpha_``, ``n_samples_``,
+        ``selection_``, ``neighbors_``, ``n_history_``, ``target_``, ``lag``, ``alpha``
+        and ``alpha_scale``.
+    tiles : ndarray of int or None
+        Tiles of a local EOF's products (:func:`lqgfourier.eof.square_tiles`).
+    chunk : int, optional
+        Frames per chunk.
+
+    Returns
+    -------
+    ForgettingStart
+    """
+    factor, lag, n_history = options.factor, int(fitted.lag), int(fitted.n_history_)
+    neighbors = fitted.neighbors_
+    keep = len(frames)
+    if factor < 1:
+        keep = min(keep, int(math.log(_NEGLIGIBLE) / math.log(factor)) + lag + n_history)
+    features = np.asarray(frames[len(frames) - keep :])
+    if mask is not None:
+        features = features[:, mask]
+    eq = decayed_normal_equations(
+        features,
+        lag=lag,
+        n_history=n_history,
+        factor=factor,
+        neighbors=neighbors,
+        tiles=tiles,
+        chunk=chunk,
+    )
+    alpha = options.alpha
+    if alpha is None and fitted.selection_ is not None:
+        alpha = float(fitted.selection_.alpha)
+    elif alpha is None and fitted.alpha_scale == "relative":
+        alpha = float(fitted.alpha)
+    elif alpha is None:
+        # A numeric absolute alpha: the same fraction of the mean eigenvalue as in the
+        # static fit, whose Gram is the weighted one times n_samples / weight.
+        valid = None if neighbors is None else np.tile(neighbors >= 0, (1, n_history))
+        mean_eig = regularisation(eq.gram, 1.0, "relative", valid=valid)
+        mean_eig = mean_eig * fitted.n_samples_ / eq.weight
+        positive = mean_eig > 0
+        ratio = np.asarray(fitted.alpha_, dtype=float) * np.ones_like(mean_eig)
+        alpha = float(np.mean(ratio[positive] / mean_eig[positive])) if positive.any() else 0.0
+    return ForgettingStart(
+        options,
+        eq,
+        np.asarray(fitted.coef_),
+        neighbors,
+        tiles,
+        lag,
+        n_history,
+        str(fitted.target_),
+        float(alpha),
+    )
+
+
+def run_start(start: ForgettingStart | None, adapt: object) -> ForgettingStart | None:
+    """The start of a run under the current ``adapt``; None for a static run.
+
+    Parameters
+    ----------
+    start : ForgettingStart or None
+        What ``fit`` built (None if it was static).
+    adapt : None, bool, mapping or Forgetting
+        The predictor's ``adapt`` now.
+
+    Returns
+    -------
+    ForgettingStart or None
+
+    Raises
+    ------
+    ValueError
+        If ``adapt`` was set after a static fit, or its factor differs from the fitted one.
+    """
+    options = forgetting_options(adapt)
+    if options is None:
+        return None
+    if start is None:
+        raise ValueError("adapt was set after a static fit; call fit again")
+    return with_options(start, options)
+
+
+@dataclass(frozen=True)
+class ForgettingLog:
+    """The refits of one adaptive EOF run (``EOF.adaptation_``).
+
+    Frames are counted from the first frame of the run (``predict``'s data, or the
+    first :meth:`~lqgfourier.EOF.step` after ``fit`` or ``reset``).
+
+    Attributes
+    ----------
+    refit_frames : ndarray of int
+        The newest frame of each refit: its samples' targets are at most this frame,
+        and its filter predicts from the history ending there on.
+    failed : ndarray of bool
+        Refits whose regularised system was singular (the filter in use was kept).
+    weight : ndarray of float
+        Effective number of samples behind each refit.
+    alpha : ndarray of float
+        Relative regularisation of each refit.
+    seconds, cpu_seconds : ndarray of float
+        Wall and thread CPU time of each refit.
+    """
+
+    refit_frames: np.ndarray
+    failed: np.ndarray
+    weight: np.ndarray
+    alpha: np.ndarray
+    seconds: np.ndarray
+    cpu_seconds: np.ndarray
+
+
+class ForgettingRun:
+    """One adaptive run: the filter, its refits every ``period`` frames, and ``step``.
+
+    Parameters
+    ----------
+    start : ForgettingStart
+        The fitted state (not modified).
+    dtype : numpy dtype
+        Compute dtype of the filter.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgfourier as lf
+    >>> x = np.sin(0.1 * np.arange(900))[:, None]
+    >>> eof = lf.EOF(lag=1, n_history=2, alpha=1e-9, alpha_scale="relative",
+    ...              adapt={"period": 100}).fit(lf.Modes(x[:600], dt=1e-3))
+    >>> run = lf.eof.ForgettingRun(eof.forgetting_, dtype=np.float64)
+    >>> pred = run.predict(x[600:])
+    >>> bool(np.allclose(pred, x[602:], atol=1e-6) and run.log().refit_frames[0] == 99)
+    True
+    """
+
+    def __init__(self, start: ForgettingStart, *, dtype: Any) -> None:
+        self._start = start
+        self._dtype = np.dtype(dtype)
+        self.equations = start.equations
+        self.coef = start.coef
+        self.alpha = start.alpha
+        self._compile()
+        self.n_seen = 0
+        self._last = -1  # newest target in the equations (the training ends before 0)
+        self._records: list[tuple[int, bool, float, float, float, float]] = []
+        self._ring: np.ndarray | None = None
+        self._history: np.ndarray | None = None
+
+    # -- refits ----------------------------------------------------------------------------
+    def _compile(self) -> None:
+        s = self._start
+        self._filter = compile_filter(self.coef, s.neighbors, s.n_history, self._dtype)
+
+    def _new_samples(self, f: int) -> int | None:
+        """First frame of the block whose samples are new at a refit at ``f`` (or None)."""
+        s = self._start
+        first = max(self._last - s.lag + 1, s.n_history - 1)
+        return None if first > f - s.lag else first - s.n_history + 1
+
+    def _refit(self, block: np.ndarray, f: int) -> None:
+        """Add the samples of ``block`` (frames ``f - len(block) + 1 .. f``) and solve."""
+        s = self._start
+        wall, cpu = time.perf_counter(), time.thread_time()
+        new = decayed_normal_equations(
+            block,
+            lag=s.lag,
+            n_history=s.n_history,
+            factor=s.options.factor,
+            neighbors=s.neighbors,
+            tiles=s.tiles,
+        )
+        old = self.equations.decayed(s.options.factor, f - self._last)
+        self.equations = old + new
+        self._last = f
+        if s.options.reselect or (s.options.reselect is None and s.neighbors is None):
+            self.alpha = select_alpha(
+                old, new, form=s.form, n_history=s.n_history, neighbors=s.neighbors
+            )
+        failed = False
+        try:
+            self.coef = solve_decayed(
+                self.equations,
+                alpha=self.alpha,
+                form=s.form,
+                n_history=s.n_history,
+                neighbors=s.neighbors,
+            )
+            self._compile()
+        except ValueError:  # singular: keep the filter in use
+            failed = True
+        self._records.append(
+            (
+                f,
+                failed,
+                self.equations.weight,
+                self.alpha,
+                time.perf_counter() - wall,
+                time.thread_time() - cpu,
+            )
+        )
+
+    def _due(self) -> bool:
+        return self.n_seen % self._start.options.period == 0
+
+    # -- applying --------------------------------------------------------------------------
+    def _apply(self, features: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Predictions from the histories ending at frames ``lo .. hi - 1``."""
+        n = self._start.n_history
+        stacked = np.concatenate([features[lo - j : hi - j] for j in range(n)], axis=1)
+        if self._start.neighbors is None:
+            return stacked.astype(self._dtype, copy=False) @ self._filter.T
+        return (self._filter @ stacked.T.astype(self._dtype, copy=False)).T
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Predictions from every history of ``features``, refitting along the way.
+
+        Parameters
+        ----------
+        features : ndarray, shape (m, p)
+            The run's frames (its first frames: ``predict`` starts a run).
+
+        Returns
+        -------
+        ndarray, shape (max(0, m - lag - n_history + 1), p)
+            Row ``i`` predicts frame ``n_history - 1 + i + lag``.
+        """
+        s = self._start
+        n, lag, period = s.n_history, s.lag, s.options.period
+        m = features.shape[0]
+        last_history = m - 1 - lag
+        out = np.zeros((max(0, last_history - n + 2), features.shape[1]), dtype=self._dtype)
+        lo = n - 1
+        for f in range(period - 1, last_history + 1, period):
+            if f > lo:
+                out[lo - n + 1 : f - n + 1] = self._apply(features, lo, f)
+                lo = f
+            first = self._new_samples(f)
+            if first is not None:
+                self._refit(features[first : f + 1], f)
+        if last_history >= lo:
+            out[lo - n + 1 :] = self._apply(features, lo, last_history + 1)
+        self.n_seen = m
+        return out
+
+    def step(self, x: np.ndarray) -> np.ndarray | None:
+        """Push one frame's features; the prediction ``lag`` frames ahead, None in warm-up.
+
+        Parameters
+        ----------
+        x : ndarray, shape (p,)
+            The newest frame's features.
+
+        Returns
+        -------
+        ndarray of shape (p,), or None
+        """
+        s = self._start
+        n, p = s.n_history, x.shape[0]
+        if self._ring is None:
+            self._ring = np.zeros((s.options.period + 2 * (s.lag + n), p), dtype=x.dtype)
+            self._history = np.zeros(n * p, dtype=self._dtype)
+        ring, history = self._ring, self._history
+        assert history is not None
+        ring[self.n_seen % ring.shape[0]] = x
+        history[p:] = history[:-p].copy()
+        history[:p] = x
+        self.n_seen += 1
+        f = self.n_seen - 1
+        if self._due():
+            first = self._new_samples(f)
+            if first is not None:
+                rows = np.arange(first, f + 1) % ring.shape[0]
+                self._refit(ring[rows], f)
+        if self.n_seen < n:
+            return None
+        return np.asarray(self._filter @ history)
+
+    def log(self) -> ForgettingLog:
+        """The refits so far.
+
+        Returns
+        -------
+        ForgettingLog
+        """
+        rec = self._records
+        return ForgettingLog(
+            refit_frames=np.array([r[0] for r in rec], dtype=int),
+            failed=np.array([r[1] for r in rec], dtype=bool),
+            weight=np.array([r[2] for r in rec], dtype=float),
+            alpha=np.array([r[3] for r in rec], dtype=float),
+            seconds=np.array([r[4] for r in rec], dtype=float),
+            cpu_seconds=np.array([r[5] for r in rec], dtype=float),
+        )
+
+
+def with_options(start: ForgettingStart, options: Forgetting) -> ForgettingStart:
+    """``start`` with other period or alpha (the factor needs a new fit).
+
+    Parameters
+    ----------
+    start : ForgettingStart
+        A fitted start.
+    options : Forgetting
+        New options with the same ``factor``.
+
+    Returns
+    -------
+    ForgettingStart
+
+    Raises
+    ------
+    ValueError
+        If ``options.factor`` differs from the fitted one.
+    """
+    if options.factor != start.options.factor:
+        raise ValueError(
+            f"adapt: the forgetting factor {options.factor} differs from the fitted "
+            f"{start.options.factor}; call fit again"
+        )
+    alpha = start.alpha if options.alpha is None else float(options.alpha)
+    return replace(start, options=options, alpha=alpha)

@@ -1,0 +1,394 @@
+r"""The adaptive EOF: exponentially forgetting normal equations, refitted periodically.
+
+With a forgetting factor ``lam`` per frame, the normal equations weigh the sample whose
+target is ``s`` frames old by ``lam**s``:
+
+.. math:: G_t = \lambda^{\Delta} G_{t - \Delta} + \sum_s \lambda^{t - s} h(s) h(s)^H,
+          \qquad B_t = \lambda^{\Delta} B_{t - \Delta} + \sum_s \lambda^{t - s} y(s) h(s)^H,
+
+and every ``period`` frames the filter is refitted, ``(G + alpha I) W = B`` with the
+static fit's relative ``alpha`` and target form. The new samples of a period are added in
+one pass: scaling frame ``u`` of the block by ``lam**((U - u) / 2)`` makes each
+product carry its sample's weight times a constant per history block, which is divided
+out, so the global and the local normal equations of :mod:`lqgfourier.eof.normal_equations`
+do the work (batched over the pixels for the local EOF). A refit at frame ``f`` uses the
+samples whose target is at most ``f``: the filter that predicts frame ``f + lag`` has seen
+only measured frames. The runs (refits along the frames, ``step``) are in
+:mod:`lqgfourier.eof.adaptive_run`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.validation import check_int, check_positive
+from .eigen import ridge_spectrum
+from .normal_equations import history_normal_equations, local_normal_equations
+from .products import DEFAULT_CHUNK
+from .ridge import solve_ridge, solve_ridge_batched
+from .selection import DEFAULT_ALPHAS, RidgeSystems, holdout_curves, increment_form
+
+__all__ = [
+    "DecayedEquations",
+    "Forgetting",
+    "decayed_normal_equations",
+    "forgetting_options",
+    "select_alpha",
+    "solve_decayed",
+]
+
+
+@dataclass(frozen=True)
+class Forgetting:
+    """Options of the adaptive EOF (``lf.EOF(adapt=lf.eof.Forgetting(...))``).
+
+    Parameters
+    ----------
+    factor : float, optional
+        Forgetting factor per frame, in (0, 1] (default 0.998: a memory of about 500
+        frames, 0.25 s at 2 kHz); 1 forgets nothing.
+    period : int, optional
+        Frames between refits (default 500).
+    alpha : float or None, optional
+        Relative regularisation of the refits (a fraction of each Gram's mean
+        eigenvalue); None (default): the static fit's, or with ``reselect`` the first
+        refit's starting point.
+    reselect : bool or None, optional
+        At each refit, choose the relative alpha on the grid
+        :data:`lqgfourier.eof.DEFAULT_ALPHAS` by a hold-out: the filters of the
+        equations before the newest period, scored on its samples (one
+        eigendecomposition per refit; :func:`select_alpha`). False keeps ``alpha``
+        (one Cholesky per refit). None (default): True for the global EOF, whose
+        memory holds fewer samples than it has features, False for the local EOF.
+
+    Raises
+    ------
+    ValueError
+        For a factor outside (0, 1], a period below 1 or a negative alpha.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> round(lf.eof.Forgetting(factor=0.999).memory_frames, 6)
+    1000.0
+    """
+
+    factor: float = 0.998
+    period: int = 500
+    alpha: float | None = None
+    reselect: bool | None = None
+
+    def __post_init__(self) -> None:
+        factor = check_positive(self.factor, "factor")
+        if factor > 1:
+            raise ValueError(f"factor must lie in (0, 1], got {factor}; e.g. factor=0.998")
+        object.__setattr__(self, "factor", factor)
+        object.__setattr__(self, "period", check_int(self.period, "period", minimum=1))
+        if self.alpha is not None:
+            object.__setattr__(self, "alpha", check_positive(self.alpha, "alpha", allow_zero=True))
+        if self.reselect not in (None, True, False):
+            raise ValueError(f"reselect must be None, True or False, got {self.reselect!r}")
+
+    @property
+    def memory_frames(self) -> float:
+        """``1 / (1 - factor)``: the effective number of samples (inf for factor 1)."""
+        return math.inf if self.factor == 1 else 1.0 / (1.0 - self.factor)
+
+
+def forgetting_options(value: object) -> Forgetting | None:
+    """The :class:`Forgetting` that EOF's ``adapt`` argument stands for.
+
+    Parameters
+    ----------
+    value : None, bool, mapping or Forgetting
+        None or False: static; True: the default options; a mapping: options by name.
+
+    Returns
+    -------
+    Forgetting or None
+
+    Raises
+    ------
+    ValueError
+        For any other value, or bad options.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> lf.eof.forgetting_options({"period": 250}).period
+    250
+    """
+    if value is None or value is False:
+        return None
+    if value is True:
+        return Forgetting()
+    if isinstance(value, Forgetting):
+        return value
+    if isinstance(value, Mapping):
+        try:
+            return Forgetting(**dict(value))
+        except TypeError as error:
+            raise ValueError(f"adapt: {error}; see lf.eof.Forgetting") from None
+    raise ValueError(
+        f"adapt must be None, True, a mapping of options or lf.eof.Forgetting, got {value!r}"
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class DecayedEquations:
+    """Exponentially weighted normal equations as a batch of systems.
+
+    Attributes
+    ----------
+    gram : ndarray, shape (S, K, K)
+        ``sum_s w_s h(s) h(s)^H`` of each system (one global, or one per pixel).
+    cross : ndarray, shape (S, m, K)
+        ``sum_s w_s y(s) h(s)^H``.
+    energy : ndarray, shape (S,)
+        ``sum_s w_s ||y(s)||^2``.
+    weight : float
+        ``sum_s w_s``, the effective number of samples.
+    """
+
+    gram: np.ndarray
+    cross: np.ndarray
+    energy: np.ndarray
+    weight: float
+
+    def decayed(self, factor: float, frames: int) -> DecayedEquations:
+        """These equations ``frames`` frames later: every weight times ``factor**frames``.
+
+        Parameters
+        ----------
+        factor : float
+            Forgetting factor per frame.
+        frames : int
+            Frames elapsed.
+
+        Returns
+        -------
+        DecayedEquations
+        """
+        scale = factor**frames
+        return DecayedEquations(
+            self.gram * scale, self.cross * scale, self.energy * scale, self.weight * scale
+        )
+
+    def __add__(self, other: DecayedEquations) -> DecayedEquations:
+        return DecayedEquations(
+            self.gram + other.gram,
+            self.cross + other.cross,
+            self.energy + other.energy,
+            self.weight + other.weight,
+        )
+
+
+def _history_scale(factor: float, n_history: int, per_frame: int) -> np.ndarray:
+    """``factor**(j / 2)`` for each feature of history block ``j``."""
+    return np.repeat(factor ** (np.arange(n_history) / 2.0), per_frame)
+
+
+def decayed_normal_equations(
+    frames: Any,
+    *,
+    lag: int,
+    n_history: int,
+    factor: float,
+    neighbors: np.ndarray | None = None,
+    tiles: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+) -> DecayedEquations:
+    r"""Normal equations whose sample ``s`` weighs ``factor**(s_max - s)``.
+
+    Samples as in :func:`lqgfourier.eof.history_normal_equations` (history ending at
+    ``s``, target ``s + lag``); ``s_max = n_frames - 1 - lag`` is the newest.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (n_frames, p)
+        Features of the frames.
+    lag, n_history : int
+        The regression's geometry.
+    factor : float
+        Forgetting factor per frame, in (0, 1].
+    neighbors : ndarray of int, shape (p, a), optional
+        Local EOF: the neighbours of each target (one system per target); None: global.
+    tiles : ndarray of int, shape (p,), optional
+        Tiles of the local products (:func:`lqgfourier.eof.square_tiles`).
+    chunk : int, optional
+        Frames per chunk.
+
+    Returns
+    -------
+    DecayedEquations
+        One system (global) of shapes ``(1, n p, n p)`` and ``(1, p, n p)``, or ``p``
+        (local) of ``(p, n a, n a)`` and ``(p, 1, n a)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import decayed_normal_equations
+    >>> x = np.random.default_rng(0).normal(size=(30, 2))
+    >>> eq = decayed_normal_equations(x, lag=1, n_history=1, factor=0.9)
+    >>> w = 0.9 ** np.arange(28, -1, -1)  # samples s = 0 .. 28, the newest weighs 1
+    >>> bool(np.allclose(eq.gram[0], (x[:29].T * w) @ x[:29]))
+    True
+    """
+    x = np.asarray(frames)
+    n_frames = x.shape[0]
+    # Scaling frame u by factor**((U - u) / 2) weighs sample s by factor**(s_max - s)
+    # times factor**(lag + (i + j) / 2) on Gram block (i, j), factor**((lag + j) / 2) on
+    # cross block j: constants per block, divided out below.
+    scale = factor ** ((n_frames - 1 - np.arange(n_frames)) / 2.0)
+    scaled = x * scale.reshape(-1, *([1] * (x.ndim - 1)))
+    n_samples = n_frames - lag - n_history + 1
+    weight = float(n_samples) if factor == 1 else (1 - factor**n_samples) / (1 - factor)
+    if neighbors is None:
+        ne = history_normal_equations(scaled, lag=lag, n_history=n_history, chunk=chunk)
+        gram, cross = ne.gram[None], ne.cross[None]
+        energy = np.array([ne.target_energy], dtype=float)
+        per_frame = x.shape[1]
+    else:
+        le = local_normal_equations(
+            scaled, neighbors, lag=lag, n_history=n_history, tiles=tiles, chunk=chunk
+        )
+        gram, cross = le.gram, le.cross[:, None, :]
+        energy = np.asarray(le.target_energy, dtype=float)
+        per_frame = neighbors.shape[1]
+    d = _history_scale(factor, n_history, per_frame)
+    gram = gram / (factor**lag * np.outer(d, d))
+    cross = cross / (factor ** (lag / 2.0) * d)
+    return DecayedEquations(gram, cross, energy, weight)
+
+
+def _systems(eq: DecayedEquations, neighbors: np.ndarray | None, n_history: int) -> RidgeSystems:
+    if neighbors is None:
+        p = eq.cross.shape[1]
+        self_index, valid = np.arange(p)[None], None
+    else:
+        self_index = np.full((eq.gram.shape[0], 1), neighbors.shape[1] // 2)
+        valid = np.tile(neighbors >= 0, (1, n_history))
+    return RidgeSystems(eq.gram, eq.cross, eq.energy, max(1, int(eq.weight)), self_index, valid)
+
+
+def solve_decayed(
+    eq: DecayedEquations,
+    *,
+    alpha: float,
+    form: str,
+    n_history: int,
+    neighbors: np.ndarray | None = None,
+) -> np.ndarray:
+    """The ridge filter of weighted normal equations, in the absolute form.
+
+    Parameters
+    ----------
+    eq : DecayedEquations
+        From :func:`decayed_normal_equations` (and :meth:`DecayedEquations.decayed`).
+    alpha : float
+        Relative regularisation (a fraction of each Gram's mean eigenvalue).
+    form : {"absolute", "increment"}
+        Target of the regression; an increment filter is returned with its identity.
+    n_history : int
+        Frames in the history.
+    neighbors : ndarray of int, shape (p, a), optional
+        Local EOF; None: global.
+
+    Returns
+    -------
+    ndarray
+        Global: ``(p, n_history p)``. Local: ``(p, n_history, a)``.
+
+    Raises
+    ------
+    ValueError
+        If a regularised system is not positive definite (from the ridge solvers).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import decayed_normal_equations, solve_decayed
+    >>> x = np.zeros((300, 1))
+    >>> x[:2, 0] = 1.0, 0.5
+    >>> for t in range(2, 300):
+    ...     x[t] = 1.6 * x[t - 1] - 0.8 * x[t - 2]
+    >>> eq = decayed_normal_equations(x, lag=1, n_history=2, factor=0.99)
+    >>> coef = solve_decayed(eq, alpha=0.0, form="absolute", n_history=2)
+    >>> np.round(coef, 6).tolist()
+    [[1.6, -0.8]]
+    """
+    systems = _systems(eq, neighbors, n_history)
+    if form == "increment":
+        systems = increment_form(systems)
+    if neighbors is None:
+        coef, _ = solve_ridge(
+            systems.gram[0], systems.cross[0], alpha=alpha, alpha_scale="relative"
+        )
+        if form == "increment":
+            p = coef.shape[0]
+            coef[np.arange(p), np.arange(p)] += 1.0
+        return coef
+    many, _ = solve_ridge_batched(
+        systems.gram, systems.cross[:, 0], alpha=alpha, alpha_scale="relative", valid=systems.valid
+    )
+    coef = many.reshape(many.shape[0], n_history, -1)
+    if form == "increment":
+        coef[:, 0, neighbors.shape[1] // 2] += 1.0
+    return coef
+
+
+def select_alpha(
+    fit: DecayedEquations,
+    validation: DecayedEquations,
+    *,
+    form: str,
+    n_history: int,
+    neighbors: np.ndarray | None = None,
+    alphas: np.ndarray | tuple[float, ...] = DEFAULT_ALPHAS,
+) -> float:
+    """The relative alpha whose filter of ``fit`` best predicts ``validation``'s samples.
+
+    One eigendecomposition of each ``fit`` Gram gives every ``alpha``
+    (:func:`lqgfourier.eof.holdout_curves`); the errors are summed over the systems
+    (one shared alpha for the pixels of a local EOF).
+
+    Parameters
+    ----------
+    fit, validation : DecayedEquations
+        Equations of disjoint samples (the older and the newest).
+    form : {"absolute", "increment"}
+        Target form.
+    n_history : int
+        Frames in the history.
+    neighbors : ndarray of int, shape (p, a), optional
+        Local EOF; None: global.
+    alphas : sequence of float, optional
+        Relative grid (default :data:`lqgfourier.eof.DEFAULT_ALPHAS`).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import decayed_normal_equations, select_alpha
+    >>> x = np.random.default_rng(0).normal(size=(400, 3))  # white: nothing to predict
+    >>> old, new = (decayed_normal_equations(b, lag=1, n_history=2, factor=1.0)
+    ...             for b in (x[:200], x[200:]))
+    >>> select_alpha(old, new, form="absolute", n_history=2) > 1.0
+    True
+    """
+    fits = _systems(fit, neighbors, n_history)
+    vals = _systems(validation, neighbors, n_history)
+    if form == "increment":
+        fits, vals = increment_form(fits), increment_form(vals)
+    spectrum = ridge_spectrum(fits.gram, valid=fits.valid)
+    curve = holdout_curves(spectrum, [fits], [vals], np.asarray(alphas))[0]
+    total = np.nansum(curve, axis=0)
+    return float(np.asarray(alphas)[int(np.argmin(total))])

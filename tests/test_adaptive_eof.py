@@ -1,0 +1,210 @@
+"""The adaptive EOF (``lf.EOF(adapt=...)``): forgetting normal equations and their refits.
+
+Expected values come from brute force (explicit weighted history matrices and numpy
+solves), from the static fit, and from a seeded wind turn whose bounds are the issue's
+target (<= 0.5x the integrator after the turn) on one side and a sanity floor on the other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import lqgfourier as lf
+from lqgfourier.eof import (
+    Forgetting,
+    ForgettingRun,
+    decayed_normal_equations,
+    solve_decayed,
+)
+
+
+def _histories(x: np.ndarray, lag: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Columns h(s) = [x(s), ..., x(s - n + 1)] and targets x(s + lag), s = n-1 .. T-1-lag."""
+    samples = range(n - 1, x.shape[0] - lag)
+    d = np.stack([np.concatenate([x[s - j] for j in range(n)]) for s in samples], axis=1)
+    p = np.stack([x[s + lag] for s in samples], axis=1)
+    return d, p
+
+
+def _series(n_frames: int, p: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = np.cumsum(rng.normal(size=(n_frames, p)), axis=0)
+    return x + rng.normal(size=x.shape)
+
+
+@pytest.mark.parametrize("factor", [0.97, 1.0])
+def test_decayed_equations_equal_brute_force_weights(factor):
+    x = _series(80, 4, 0)
+    lag, n = 2, 3
+    eq = decayed_normal_equations(x, lag=lag, n_history=n, factor=factor)
+    d, p = _histories(x, lag, n)
+    w = factor ** np.arange(d.shape[1])[::-1]  # the newest sample weighs 1
+    np.testing.assert_allclose(eq.gram[0], (d * w) @ d.T, rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(eq.cross[0], (p * w) @ d.T, rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(eq.energy[0], np.sum(w * p**2), rtol=1e-10)
+    np.testing.assert_allclose(eq.weight, w.sum(), rtol=1e-12)
+
+
+def test_local_decayed_equations_are_the_global_ones_restricted():
+    x = _series(60, 5, 1)
+    lag, n, factor = 1, 2, 0.95
+    neighbors = np.array([[0, 1, -1], [0, 1, 2], [1, 2, 3], [2, 3, 4], [3, 4, -1]])
+    local = decayed_normal_equations(x, lag=lag, n_history=n, factor=factor, neighbors=neighbors)
+    d, p = _histories(x, lag, n)
+    w = factor ** np.arange(d.shape[1])[::-1]
+    for q in range(5):
+        cols = np.concatenate([neighbors[q] + 5 * j for j in range(n)])
+        ok = np.concatenate([neighbors[q] >= 0] * n)
+        dq = np.where(ok[:, None], d[np.where(ok, cols, 0)], 0.0)
+        np.testing.assert_allclose(local.gram[q], (dq * w) @ dq.T, rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(local.cross[q, 0], (p[q] * w) @ dq.T, rtol=1e-10, atol=1e-8)
+
+
+def _fitted(kind: str, **adapt) -> tuple[lf.EOF, lf.Modes, lf.Modes]:
+    data = lf.Modes(_series(900, 4, 2), dt=1e-3)
+    train, test = data[:400], data[400:]
+    radius = None if kind == "global" else 0
+    eof = lf.EOF(
+        lag=2,
+        n_history=3,
+        alpha=1e-3,
+        alpha_scale="relative",
+        target="absolute",
+        local_radius=radius,
+        adapt={"reselect": False, **adapt},
+    ).fit(train)
+    return eof, train, test
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_block_refits_accumulate_the_brute_force_decayed_sums(kind):
+    factor, period, lag, n = 0.99, 100, 2, 3
+    eof, train, test = _fitted(kind, factor=factor, period=period)
+    run = ForgettingRun(eof.forgetting_, dtype=np.float64)
+    run.predict(test.values[:350])
+    f = 299  # the last refit: samples with targets <= 299 of the run
+    assert run.log().refit_frames.tolist() == [99, 199, 299]
+    d_tr, p_tr = _histories(train.values, lag, n)
+    d_te, p_te = _histories(test.values[: f + 1], lag, n)
+    # Training sample s (last s_max) weighs factor**(s_max - s) at the end of training,
+    # then every weight decays by factor**(f + 1) over the run's frames 0 .. f.
+    w_tr = factor ** (np.arange(d_tr.shape[1])[::-1] + f + 1)
+    w_te = factor ** np.arange(d_te.shape[1])[::-1]
+    gram = (d_tr * w_tr) @ d_tr.T + (d_te * w_te) @ d_te.T
+    cross = (p_tr * w_tr) @ d_tr.T + (p_te * w_te) @ d_te.T
+    if kind == "global":
+        np.testing.assert_allclose(run.equations.gram[0], gram, rtol=1e-9)
+        np.testing.assert_allclose(run.equations.cross[0], cross, rtol=1e-9)
+    else:  # radius 0: mode q from its own history, features q, q + 4, q + 8
+        for q in range(4):
+            idx = [q, q + 4, q + 8]
+            np.testing.assert_allclose(run.equations.gram[q], gram[np.ix_(idx, idx)], rtol=1e-9)
+            np.testing.assert_allclose(run.equations.cross[q, 0], cross[q, idx], rtol=1e-9)
+
+
+def test_no_forgetting_and_a_refit_at_the_end_equal_the_static_fit_on_the_same_samples():
+    eof, train, test = _fitted("global", factor=1.0, period=300)
+    run = ForgettingRun(eof.forgetting_, dtype=np.float64)
+    run.predict(test.values[:302])  # one refit, at frame 299: every test target <= 299
+    d = np.concatenate(
+        [_histories(train.values, 2, 3)[0], _histories(test.values[:300], 2, 3)[0]], 1
+    )
+    p = np.concatenate(
+        [_histories(train.values, 2, 3)[1], _histories(test.values[:300], 2, 3)[1]], 1
+    )
+    g = d @ d.T
+    alpha_abs = 1e-3 * np.trace(g) / g.shape[0]
+    expected = np.linalg.solve(g + alpha_abs * np.eye(g.shape[0]), d @ p.T).T
+    np.testing.assert_allclose(run.coef, expected, rtol=1e-8, atol=1e-10)
+
+
+def test_before_the_first_refit_the_adaptive_filter_is_the_static_one():
+    eof, _, test = _fitted("global", factor=0.99, period=10_000)
+    adaptive = eof.predict(test)
+    eof.adapt = None  # the same fit, static
+    np.testing.assert_array_equal(adaptive, eof.predict(test))
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+@pytest.mark.parametrize("reselect", [False, True])
+def test_step_makes_the_decisions_of_predict(kind, reselect):
+    eof, _, test = _fitted(kind, factor=0.98, period=64, reselect=reselect)
+    predicted = eof.predict(test)
+    eof.reset()
+    stepped = np.stack([eof.step(frame) for frame in test.values])
+    np.testing.assert_allclose(stepped[:-2], predicted[2:], rtol=1e-9, atol=1e-9)
+    assert eof.online_adaptation_.refit_frames.tolist() == list(range(63, 500, 64))
+    assert eof.replay_info()["refit_frames"] == list(range(63, 497, 64))
+
+
+def test_solve_decayed_recovers_an_exact_ar2_with_forgetting():
+    x = np.zeros((300, 1))
+    x[:2, 0] = 1.0, 0.5
+    for t in range(2, 300):
+        x[t] = 1.6 * x[t - 1] - 0.8 * x[t - 2]
+    eq = decayed_normal_equations(x, lag=1, n_history=2, factor=0.9)
+    coef = solve_decayed(eq, alpha=0.0, form="increment", n_history=2)
+    np.testing.assert_allclose(coef, [[1.6, -0.8]], atol=1e-8)
+
+
+def _turn(seed: int) -> tuple[lf.Screens, lf.Screens]:
+    layers = lf.atmosphere.profile("single-14", seed=seed)
+    n_train, t0 = 3000, 1000
+    turn = lf.atmosphere.Schedule(
+        wind=[lf.atmosphere.WindChange((n_train + t0) * 5e-4, turn_deg=150.0)]
+    )
+    data = lf.atmosphere.simulate_boiling(
+        lf.atmosphere.with_schedule(layers, turn),
+        n_frames=n_train + 3500,
+        seed=seed,
+        n=24,
+        diameter=8.0,
+    )
+    return data.split(n_train)
+
+
+def test_on_a_wind_turn_the_adaptive_local_eof_recovers_and_the_static_does_not():
+    train, test = _turn(5)
+    # A fixed alpha spares the selection (alpha="auto" chooses 1e-10 on noiseless flow).
+    options = {"lag": 2, "local_radius": 2, "alpha": 1e-8, "alpha_scale": "relative"}
+    options["target"] = "increment"  # what "auto" chooses here
+    eof = lf.EOF(**options, adapt={"factor": 0.998, "period": 250}).fit(train)
+    integrator = lf.Integrator(lag=2).fit(train)
+    static = lf.EOF(**options).fit(train)
+    result = lf.replay({"i": integrator, "s": static, "a": eof}, test)
+    after = slice(1000 + 2000, None)  # from 1 s after the turn on (2 kHz)
+    base = np.nanmean(result.rms_nm["i"][after])
+    static_ratio = np.nanmean(result.rms_nm["s"][after]) / base
+    adaptive_ratio = np.nanmean(result.rms_nm["a"][after]) / base
+    assert 0.7 < static_ratio < 3.0  # the static filter predicts the old wind
+    assert 1e-4 < adaptive_ratio < 0.5  # the issue's target, after 1 s instead of 2
+    assert result.info["decisions"]["a"]["refit_frames"][0] == 249
+
+
+def test_options_are_checked():
+    with pytest.raises(ValueError, match="factor"):
+        Forgetting(factor=1.5)
+    with pytest.raises(ValueError, match="factor"):
+        Forgetting(factor=0.0)
+    with pytest.raises(ValueError, match="period"):
+        Forgetting(period=0)
+    with pytest.raises(ValueError, match="adapt"):
+        lf.EOF(adapt="often").fit(lf.Modes(_series(100, 2, 0), dt=1e-3))
+    with pytest.raises(ValueError, match="adapt"):
+        lf.EOF(adapt={"speed": 2}).fit(lf.Modes(_series(100, 2, 0), dt=1e-3))
+    with pytest.raises(ValueError, match="cholesky"):
+        lf.EOF(solver="cvxpy", alpha=1.0, target="absolute", adapt=True).fit(
+            lf.Modes(_series(100, 2, 0), dt=1e-3)
+        )
+    static = lf.EOF(n_history=2).fit(lf.Modes(_series(100, 2, 0), dt=1e-3))
+    static.adapt = True
+    with pytest.raises(ValueError, match="call fit again"):
+        static.predict(lf.Modes(_series(50, 2, 1), dt=1e-3))
+    eof, _, test = _fitted("global", factor=0.99)
+    eof.adapt = {"factor": 0.9}
+    with pytest.raises(ValueError, match="forgetting factor"):
+        eof.predict(test)
+    eof.adapt = {"factor": 0.99, "period": 50}  # a new period needs no refit
+    eof.predict(test)
+    assert eof.adaptation_.refit_frames[0] == 49
