@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numbers
+from collections.abc import Mapping
+from typing import TypeVar
 
 import numpy as np
 
@@ -14,6 +16,7 @@ __all__ = [
     "check_int",
     "check_mask",
     "check_positive",
+    "options_from",
 ]
 
 
@@ -251,3 +254,57 @@ def as_generator(seed: SeedLike) -> np.random.Generator:
     if seed is not None and int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}; seeds are non-negative integers")
     return np.random.default_rng(None if seed is None else int(seed))
+
+
+_Options = TypeVar("_Options")
+
+
+def options_from(
+    value: object, options: type[_Options], *, name: str, see: str
+) -> _Options | None:
+    """The options record an on/off-or-options argument stands for (e.g. ``adapt``).
+
+    Parameters
+    ----------
+    value : None, bool, mapping or an options record
+        None or False: off; True: the default options; a mapping: options by name (as
+        sweep files give them); an instance of ``options``: itself.
+    options : class
+        The options record (a dataclass whose fields all have defaults).
+    name : str
+        The argument's name, for messages.
+    see : str
+        Where the options are documented, for messages (e.g. ``"lf.pfc.Adaptation"``).
+
+    Returns
+    -------
+    options instance or None
+
+    Raises
+    ------
+    ValueError
+        For any other value, or options the record refuses.
+
+    Examples
+    --------
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class Opts:
+    ...     period: int = 10
+    >>> options_from({"period": 5}, Opts, name="adapt", see="Opts").period
+    5
+    >>> options_from(False, Opts, name="adapt", see="Opts") is None
+    True
+    """
+    if value is None or value is False:
+        return None
+    if value is True:
+        return options()
+    if isinstance(value, options):
+        return value
+    if isinstance(value, Mapping):
+        try:
+            return options(**dict(value))
+        except TypeError as error:
+            raise ValueError(f"{name}: {error}; see {see}") from None
+    raise ValueError(f"{name} must be None, True, a mapping of options or {see}, got {value!r}")

@@ -20,13 +20,12 @@ only measured frames. The runs (refits along the frames, ``step``) are in
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..core.validation import check_int, check_positive
+from ..core.validation import check_int, check_positive, options_from
 from .eigen import ridge_spectrum
 from .normal_equations import history_normal_equations, local_normal_equations
 from .products import DEFAULT_CHUNK
@@ -123,20 +122,7 @@ def forgetting_options(value: object) -> Forgetting | None:
     >>> lf.eof.forgetting_options({"period": 250}).period
     250
     """
-    if value is None or value is False:
-        return None
-    if value is True:
-        return Forgetting()
-    if isinstance(value, Forgetting):
-        return value
-    if isinstance(value, Mapping):
-        try:
-            return Forgetting(**dict(value))
-        except TypeError as error:
-            raise ValueError(f"adapt: {error}; see lf.eof.Forgetting") from None
-    raise ValueError(
-        f"adapt must be None, True, a mapping of options or lf.eof.Forgetting, got {value!r}"
-    )
+    return options_from(value, Forgetting, name="adapt", see="lf.eof.Forgetting")
 
 
 @dataclass(frozen=True, eq=False)

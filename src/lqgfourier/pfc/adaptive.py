@@ -9,13 +9,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..core.validation import check_int, check_positive
+from ..core.validation import check_int, check_positive, options_from
 
 if TYPE_CHECKING:
     from ..kalman.bank import FilterBank
@@ -157,20 +156,7 @@ def adaptation(value: object) -> Adaptation | None:
     >>> lf.pfc.adaptation({"period": 500}).period
     500
     """
-    if value is None or value is False:
-        return None
-    if value is True:
-        return Adaptation()
-    if isinstance(value, Adaptation):
-        return value
-    if isinstance(value, Mapping):
-        try:
-            return Adaptation(**dict(value))
-        except TypeError as error:
-            raise ValueError(f"adapt: {error}; see lf.pfc.Adaptation") from None
-    raise ValueError(
-        f"adapt must be None, True, a mapping of options or lf.pfc.Adaptation, got {value!r}"
-    )
+    return options_from(value, Adaptation, name="adapt", see="lf.pfc.Adaptation")
 
 
 @dataclass(frozen=True)
