@@ -145,20 +145,8 @@ def _costs(*, quick: bool) -> dict[str, Any]:
     adaptive = lf.PFC(lag=LAG, progress=False, adapt=options).fit(train)
     frames = np.asarray(test.phase)
 
-    def run(p: lf.PFC) -> tuple[float, float]:
-        p.reset()
-        wall, cpu = time.perf_counter(), time.thread_time()
-        for frame in frames:
-            p.step(frame)
-        return time.perf_counter() - wall, time.thread_time() - cpu
-
-    times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
-    for _ in range(2):  # interleaved, so that both see the same load
-        times["static"].append(run(static))
-        times["adaptive"].append(run(adaptive))
+    per_frame = _step_times(static, adaptive, frames)
     log = adaptive.online_adaptation_
-    best = {name: min(t, key=lambda x: x[1]) for name, t in times.items()}
-    per_frame = {name: 1e6 * np.array(t) / frames.shape[0] for name, t in best.items()}
     refit_cpu = float(np.sum(log.cpu_seconds))
     return {
         "static_step_us": float(per_frame["static"][1]),
@@ -267,6 +255,25 @@ def _eof_case(
     return out
 
 
+def _step_times(static: Any, adaptive: Any, frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-frame (wall, CPU) microseconds of ``step`` over ``frames``, the better of two
+    runs each, static and adaptive interleaved so that both see the same load."""
+
+    def run(p: Any) -> tuple[float, float]:
+        p.reset()
+        wall, cpu = time.perf_counter(), time.thread_time()
+        for frame in frames:
+            p.step(frame)
+        return time.perf_counter() - wall, time.thread_time() - cpu
+
+    times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
+    for _ in range(2):
+        times["static"].append(run(static))
+        times["adaptive"].append(run(adaptive))
+    best = {k: min(t, key=lambda x: x[1]) for k, t in times.items()}
+    return {k: 1e6 * np.array(t) / frames.shape[0] for k, t in best.items()}
+
+
 def _eof_costs(*, quick: bool, kinds: tuple = EOF_KINDS, steps: int = 2000) -> dict[str, Any]:
     """Static and adaptive EOF step times on a steady wind, refits included (CPU)."""
     out: dict[str, Any] = {}
@@ -278,20 +285,8 @@ def _eof_costs(*, quick: bool, kinds: tuple = EOF_KINDS, steps: int = 2000) -> d
         static = _static_copy(adaptive)
         frames = np.asarray(test.phase)[:steps]
 
-        def run(p: lf.EOF, frames: np.ndarray = frames) -> tuple[float, float]:
-            p.reset()
-            wall, cpu = time.perf_counter(), time.thread_time()
-            for frame in frames:
-                p.step(frame)
-            return time.perf_counter() - wall, time.thread_time() - cpu
-
-        times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
-        for _ in range(2):  # interleaved, so that both see the same load
-            times["static"].append(run(static))
-            times["adaptive"].append(run(adaptive))
+        per_frame = _step_times(static, adaptive, frames)
         log = adaptive.online_adaptation_
-        best = {k: min(t, key=lambda x: x[1]) for k, t in times.items()}
-        per_frame = {k: 1e6 * np.array(t) / frames.shape[0] for k, t in best.items()}
         period = lf.eof.forgetting_options(True).period  # type: ignore[union-attr]
         out[name] = {
             "grid": grid,
