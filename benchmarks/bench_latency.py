@@ -14,7 +14,7 @@ Usage::
 
 Every predictor of the registry (the integrator, the leaky integrator, PFC with its
 default edge handling and with ``edge="masked"``, the local EOF ``r = 2`` and the global
-EOF with its default low-rank filter) is fitted once on 10 000 frames of
+EOF with its defaults, and at the rank cap ``lf.eof.RANK_MAX``) is fitted once on 10 000 frames of
 ``simulate("single-14", n=48, seed=1)`` (20 000 for the EOFs, as ``bench_eof``), pickled,
 and stepped in a fresh subprocess, once with ``OPENBLAS_NUM_THREADS=1`` (and the OpenMP
 and MKL equivalents) and once with the default threads. Each subprocess pushes 500 frames
@@ -60,6 +60,7 @@ sys.path.insert(0, str(HERE))
 from _harness import BenchResult  # noqa: E402
 
 import lqgfourier as lf  # noqa: E402
+from lqgfourier.eof.records import RANK_MAX  # noqa: E402
 
 RESULTS = HERE / "results"
 SEED = 1
@@ -95,7 +96,15 @@ def candidates() -> list[Candidate]:
             "pfc (edge='masked')", lambda: lf.PFC(lag=LAG, edge="masked", progress=False), N_TRAIN
         ),
         Candidate("eof local r=2", lambda: lf.EOF(lag=LAG, local_radius=2), N_TRAIN_EOF, 200.0),
-        Candidate("eof global low-rank", lambda: lf.EOF(lag=LAG), N_TRAIN_EOF, 500.0),
+        # The defaults keep the dense filter at this training size (no rank within the
+        # rank rule's tolerance): the low-rank step is measured at RANK_MAX.
+        Candidate("eof global (defaults)", lambda: lf.EOF(lag=LAG), N_TRAIN_EOF),
+        Candidate(
+            f"eof global rank={RANK_MAX}",
+            lambda: lf.EOF(lag=LAG, rank=RANK_MAX),
+            N_TRAIN_EOF,
+            500.0,
+        ),
     ]
 
 

@@ -256,3 +256,23 @@ def test_single_frame_sources_in_row_blocks(monkeypatch: pytest.MonkeyPatch) -> 
     np.testing.assert_allclose(
         tr.edge_sources(phase[1]), tr.edge_sources(phase)[1], rtol=1e-12, atol=1e-9
     )
+
+
+@pytest.mark.parametrize("method", ["harmonic", "biharmonic", "masked"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_frame_plan_equals_the_block_transform(method: str, dtype: type) -> None:
+    # The plan sums the pupil with a dot product where forward() sums the masked pixels:
+    # the same sums in another order, so rounding differences only (float32: ~1e-7).
+    pupil = _annulus(23)
+    tr = edge_transform(pupil, diameter=2.0, method=method, dtype=dtype)
+    plan = lf.transforms.FramePlan(tr)
+    phase = np.random.default_rng(9).normal(size=(3, *pupil.shape)) * 100.0
+    tol = 1e-12 if dtype == np.float64 else 2e-6
+    for frame in phase:  # the buffers carry nothing from one frame to the next
+        expected = tr.forward(frame, scaled=False)
+        got = plan.forward(frame)
+        assert got.dtype == expected.dtype
+        np.testing.assert_allclose(got, expected, rtol=0, atol=tol * np.abs(expected).max())
+        back = plan.inverse(expected)
+        assert back.dtype == np.float64 and not np.shares_memory(back, plan.inverse(expected))
+        np.testing.assert_array_equal(back, tr.inverse(expected).astype(np.float64))

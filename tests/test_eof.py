@@ -149,6 +149,29 @@ def test_step_reproduces_predict_and_reset_restarts(local_radius):
             np.testing.assert_allclose(outs[t], pred[t + 2], rtol=1e-10, atol=1e-9)
 
 
+@pytest.mark.parametrize("n_history", [1, 3])
+def test_grid_filter_applies_the_local_filter_to_whole_frames(n_history):
+    # step() applies the local filter as diagonals on the full grid: on an annulus (rows
+    # of unequal length, an inner edge) it must equal the pupil-pixel CSR filter.
+    from lqgfourier.eof import grid_filter, neighbor_indices
+    from lqgfourier.eof.filter import compile_filter
+
+    n = 13
+    pupil = lf.circular_mask(n, 8.0, grid_diameter_m=8.0) & ~lf.circular_mask(
+        n, 3.0, grid_diameter_m=8.0
+    )
+    neighbors = neighbor_indices(pupil, 2)
+    rng = np.random.default_rng(21)
+    coef = rng.normal(size=(int(pupil.sum()), n_history, neighbors.shape[1]))
+    frames = rng.normal(size=(n_history, n, n))
+    expected = compile_filter(coef, neighbors, n_history, np.float64) @ np.concatenate(
+        [f[pupil] for f in frames]
+    )
+    got = grid_filter(coef, neighbors, n_history, pupil, np.float64) @ frames.reshape(-1)
+    np.testing.assert_allclose(got.reshape(n, n)[pupil], expected, rtol=1e-12, atol=1e-12)
+    assert (got.reshape(n, n)[~pupil] == 0).all()
+
+
 def test_memmap_screens_fit_like_in_memory_screens(tmp_path):
     data = shifted_screens(8, 500, seed=7)
     path = tmp_path / "phase.npy"

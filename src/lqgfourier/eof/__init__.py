@@ -39,6 +39,7 @@ from .selection import (
     ridge_systems,
     spectral_coef,
 )
+from .stepping import HistoryStep, grid_filter, static_step
 
 __all__ = [
     "DEFAULT_ALPHAS",
@@ -49,6 +50,7 @@ __all__ = [
     "ForgettingLog",
     "ForgettingRun",
     "ForgettingStart",
+    "HistoryStep",
     "HoldoutSplit",
     "LocalNormalEquations",
     "NormalEquations",
@@ -62,6 +64,7 @@ __all__ = [
     "fit_local_ridge",
     "forgetting_options",
     "gcv_curves",
+    "grid_filter",
     "grouped_lagged_products",
     "history_normal_equations",
     "history_normal_equations_split",
@@ -87,4 +90,5 @@ __all__ = [
     "spectral_coef",
     "square_tiles",
     "start_forgetting",
+    "static_step",
 ]

@@ -36,6 +36,7 @@ from ..eof.geometry import neighbor_indices, square_tiles
 from ..eof.options import checked_options
 from ..eof.products import DEFAULT_CHUNK
 from ..eof.records import RidgeFit, RidgeSelection
+from ..eof.stepping import grid_filter, static_step
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -372,6 +373,7 @@ class EOF(BasePredictor):
         # A low-rank filter applies U (W h), plus x(t) in the increment form; coef_ stays
         # the dense equivalent for the frequency-domain views.
         self._lowrank = None
+        self._step_filter: Any = None
         if self.factors_ is not None:
             u, w = self.factors_
             self._lowrank = (
@@ -379,9 +381,16 @@ class EOF(BasePredictor):
                 np.ascontiguousarray(w, dtype=cdtype),
                 self.target_ == "increment",
             )
-            self._filter = None
+            self._filter, self._step_filter, self._on_grid = None, self._lowrank, False
             return
-        self._filter = fir.compile_filter(self.coef_, self.neighbors_, self.n_history_, cdtype)
+        neighbors = self.neighbors_
+        self._filter = fir.compile_filter(self.coef_, neighbors, self.n_history_, cdtype)
+        self._on_grid = neighbors is not None and self.kind_ == "screens"
+        self._step_filter = self._filter
+        if neighbors is not None and self._on_grid:  # step() reads whole frames
+            self._step_filter = grid_filter(
+                self.coef_, neighbors, self.n_history_, self.pupil_, cdtype
+            )
 
     def _ensure_compiled(self) -> None:
         if np.dtype(self.dtype) != self._compiled_for:
@@ -445,37 +454,27 @@ class EOF(BasePredictor):
     def _step(self, frame: np.ndarray) -> np.ndarray:
         # NaN until n_history frames have been pushed; then what predict gives.
         self._ensure_compiled()
-        x = frame[self.pupil_] if self.kind_ == "screens" else frame
-        y = self._static_step(x) if self._online is None else self._online.step(x)
         dtype = np.result_type(frame.dtype, self._dtype, np.float64)
+        if self._online is None and self._on_grid:
+            y = self._stepper.push(frame.reshape(-1))
+        else:
+            x = frame[self.pupil_] if self.kind_ == "screens" else frame
+            y = self._stepper.push(x) if self._online is None else self._online.step(x)
+            if y is not None and self.kind_ == "screens":
+                out = np.zeros(self.frame_shape_, dtype=dtype)
+                out[self.pupil_] = y
+                return out
         if y is None:
             return np.full(self.frame_shape_, np.nan, dtype=dtype)
-        if self.kind_ == "screens":
-            out = np.zeros(self.frame_shape_, dtype=dtype)
-            out[self.pupil_] = y
-            return out
-        return y.astype(dtype)
-
-    def _static_step(self, x: np.ndarray) -> np.ndarray | None:
-        # The buffer is the stacked history [x(t), x(t-1), ...]: shift by one frame.
-        buffer = self._buffer
-        buffer[self.n_features_ :] = buffer[: -self.n_features_].copy()
-        buffer[: self.n_features_] = x
-        self._n_pushed += 1
-        if self._n_pushed < self.n_history_:
-            return None
-        if self._lowrank is None:
-            return np.asarray(self._filter @ buffer)
-        u, w, identity = self._lowrank
-        y = u @ (w @ buffer)
-        return y + buffer[: self.n_features_] if identity else y
+        return y.reshape(self.frame_shape_).astype(dtype, copy=False)
 
     def _reset(self) -> None:
-        self._buffer = np.zeros(self.n_history_ * self.n_features_, dtype=self._dtype)
-        self._n_pushed = 0
         start = adaptive_run.run_start(self.forgetting_, self.adapt)
         self._online = (
             None if start is None else adaptive_run.ForgettingRun(start, dtype=self._dtype)
+        )
+        self._stepper = static_step(
+            self._step_filter, n_history=self.n_history_, dtype=self._dtype
         )
 
     @property
@@ -492,10 +491,10 @@ class EOF(BasePredictor):
         Returns
         -------
         dict
-            ``refit_frames`` (list); empty for a static EOF or before any prediction.
+            ``refit_frames``, ``adopted`` (lists); empty if static or before any predict.
         """
         log = None if self.adapt in (None, False) else getattr(self, "adaptation_", None)
-        return {} if log is None else {"refit_frames": log.refit_frames.tolist()}
+        return {} if log is None else log.replay_info()
 
     # -- frequency domain ------------------------------------------------------------------
     def fir_coefficients(self) -> np.ndarray:

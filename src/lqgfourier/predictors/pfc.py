@@ -31,6 +31,7 @@ from ..pfc.pipeline import fit_pfc
 from ..pfc.refits import ModeRefit, ScreenRefit
 from ..pfc.summary import PFCFitSummary
 from ..transforms.edge import EDGE_METHODS
+from ..transforms.frame_plan import FramePlan
 from ..transforms.grid import GridName
 from .base import BasePredictor, ModeLike
 
@@ -453,11 +454,9 @@ class PFC(BasePredictor):
 
     def _step(self, frame: np.ndarray) -> np.ndarray:
         if self.kind_ == "screens":
-            tr = self.transform_
-            assert tr is not None
-            y = tr.forward(frame, scaled=False)
+            y = self._plan.forward(frame)
             pred = self._online.advance(y.reshape(1, -1))
-            return tr.inverse(pred.reshape(y.shape)).astype(np.float64)
+            return self._plan.inverse(pred.reshape(y.shape))
         pred = self._online.advance(frame[None, :])[0]
         return pred.real if self.is_real_ else pred
 
@@ -465,6 +464,8 @@ class PFC(BasePredictor):
         previous = getattr(self, "_online", None)
         if isinstance(previous, AdaptiveRun):
             previous.close()
+        if self.transform_ is not None:
+            self._plan = FramePlan(self.transform_)
         run = self._adaptive_run(online=True)
         if run is not None:
             self._online: Any = run

@@ -12,11 +12,13 @@ from .fourier import (
     reconstruct,
     wind_frequency_hz,
 )
+from .frame_plan import FramePlan
 from .grid import GridName, ModeGrid
 
 __all__ = [
     "EDGE_METHODS",
     "EdgeTransform",
+    "FramePlan",
     "GridName",
     "ModeGrid",
     "conjugate_mode",
