@@ -473,6 +473,13 @@ def _scan_row(name: str, case: dict, quick: bool) -> BenchResult:
     )
 
 
+def _report_case(name: str, case: dict) -> None:
+    # Each case takes minutes: print it as it ends, so that an interrupted run keeps it.
+    print(
+        f"eof prediction case {name}: {json.dumps(case, default=str)}", file=sys.stderr, flush=True
+    )
+
+
 def _prediction(quick: bool) -> list[BenchResult]:
     results = []
     targets = {"single-14": 0.03, "single-7": 0.10, "maunakea": 0.10}
@@ -481,7 +488,9 @@ def _prediction(quick: bool) -> list[BenchResult]:
     for profile, target in targets.items():
         # The longest run first, so that the shorter request is served from its cache.
         glob = _global_case(profile, n_global, quick)
+        _report_case(f"{profile} global", glob)
         loc = _local_case(profile, n_local, quick)
+        _report_case(f"{profile} local", loc)
         integ, eof_study = STUDY[profile]
         results.append(
             BenchResult(

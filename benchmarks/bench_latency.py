@@ -105,6 +105,12 @@ def candidates() -> list[Candidate]:
             N_TRAIN_EOF,
             500.0,
         ),
+        Candidate(
+            f"eof global rank={RANK_MAX} float32",
+            lambda: lf.EOF(lag=LAG, rank=RANK_MAX, dtype=np.float32),
+            N_TRAIN_EOF,
+            500.0,
+        ),
     ]
 
 
@@ -211,10 +217,11 @@ def _subprocess(args: list[str], env: dict[str, str]) -> str:
     out = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), *args],
         env=env,
-        check=True,
         capture_output=True,
         text=True,
     )
+    if out.returncode != 0:  # show why the child failed, not only that it did
+        raise RuntimeError(f"{' '.join(args)} failed ({out.returncode}):\n{out.stderr[-3000:]}")
     return out.stdout
 
 

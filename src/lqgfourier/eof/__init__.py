@@ -39,7 +39,7 @@ from .selection import (
     ridge_systems,
     spectral_coef,
 )
-from .stepping import HistoryStep, grid_filter, static_step
+from .stepping import HistoryStep, grid_filter
 
 __all__ = [
     "DEFAULT_ALPHAS",
@@ -90,5 +90,4 @@ __all__ = [
     "spectral_coef",
     "square_tiles",
     "start_forgetting",
-    "static_step",
 ]

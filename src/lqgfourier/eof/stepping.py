@@ -11,14 +11,13 @@ pupil pixels gathers every neighbour by index.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from .filter import compile_filter
 
-__all__ = ["HistoryStep", "grid_filter", "static_step"]
+__all__ = ["HistoryStep", "grid_filter"]
 
 
 def grid_filter(
@@ -73,45 +72,44 @@ def grid_filter(
 
 
 class HistoryStep:
-    """The newest ``n_history`` frames, stacked, and a filter applied to them per frame.
+    """The newest ``n_history`` frames, stacked, and a compiled filter applied to them.
 
     Parameters
     ----------
-    product : callable
-        Maps the stacked history vector to the prediction.
-    width : int
-        Values per frame in the history (pupil pixels, modes, or grid pixels).
+    compiled : array, sparse array, or tuple (u, w, identity)
+        A matrix of ``n_history`` blocks of columns (dense, CSR, or :func:`grid_filter`),
+        or the factors of a low-rank filter ``u (w h)``, plus the newest frame if
+        ``identity`` (the increment form).
     n_history : int
         Frames in the history.
     dtype : numpy dtype
         Dtype of the history.
-    identity : bool, optional
-        Add the newest frame to the product (the increment form of a low-rank filter).
 
     Examples
     --------
     >>> import numpy as np
     >>> from lqgfourier.eof import HistoryStep
-    >>> step = HistoryStep(lambda h: h[:2] - h[2:], width=2, n_history=2, dtype=np.float64)
-    >>> step.push(np.array([1.0, 2.0])) is None  # not enough frames yet
+    >>> step = HistoryStep(np.array([[1.0, -1.0]]), n_history=2, dtype=np.float64)
+    >>> step.push(np.array([1.0])) is None  # not enough frames yet
     True
-    >>> step.push(np.array([4.0, 4.0])).tolist()
-    [3.0, 2.0]
+    >>> step.push(np.array([3.0])).tolist()
+    [2.0]
     """
 
-    def __init__(
-        self,
-        product: Callable[[np.ndarray], np.ndarray],
-        *,
-        width: int,
-        n_history: int,
-        dtype: Any,
-        identity: bool = False,
-    ) -> None:
-        self._product = product
+    def __init__(self, compiled: Any, *, n_history: int, dtype: Any) -> None:
+        # Plain attributes, no closures: a fitted predictor with its step state pickles.
+        self._matrix: Any = None
+        self._factors: tuple[np.ndarray, np.ndarray] | None = None
+        self._identity = False
+        if isinstance(compiled, tuple):
+            u, w, self._identity = compiled
+            self._factors = (u, w)
+            width = u.shape[0]
+        else:
+            self._matrix = compiled
+            width = compiled.shape[1] // n_history
         self._width = width
         self._n_history = n_history
-        self._identity = identity
         self._buffer = np.zeros(n_history * width, dtype=dtype)
         self._spare = np.empty((n_history - 1) * width, dtype=dtype)
         self._pushed = 0
@@ -122,7 +120,7 @@ class HistoryStep:
         Parameters
         ----------
         x : ndarray, shape (width,)
-            The newest frame's values.
+            The newest frame's values (``width`` = the filter's columns / ``n_history``).
 
         Returns
         -------
@@ -137,44 +135,8 @@ class HistoryStep:
         self._pushed += 1
         if self._pushed < self._n_history:
             return None
-        y = np.asarray(self._product(buffer))
+        if self._factors is None:
+            return np.asarray(self._matrix @ buffer)
+        u, w = self._factors
+        y = u @ (w @ buffer)
         return y + buffer[:width] if self._identity else y
-
-
-def static_step(compiled: Any, *, n_history: int, dtype: Any) -> HistoryStep:
-    """A :class:`HistoryStep` of a compiled filter.
-
-    Parameters
-    ----------
-    compiled : array, sparse array, or tuple (u, w, identity)
-        A matrix of ``n_history`` blocks of columns (dense, CSR, or
-        :func:`grid_filter`), or the factors of a low-rank filter ``u (w h)``, plus the
-        newest frame if ``identity``.
-    n_history : int
-        Frames in the history.
-    dtype : numpy dtype
-        Dtype of the history.
-
-    Returns
-    -------
-    HistoryStep
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from lqgfourier.eof import static_step
-    >>> step = static_step(np.array([[1.0, -1.0]]), n_history=2, dtype=np.float64)
-    >>> step.push(np.array([1.0])), step.push(np.array([3.0])).tolist()
-    (None, [2.0])
-    """
-    if isinstance(compiled, tuple):
-        u, w, identity = compiled
-        return HistoryStep(
-            lambda h: u @ (w @ h),
-            width=u.shape[0],
-            n_history=n_history,
-            dtype=dtype,
-            identity=identity,
-        )
-    width = compiled.shape[1] // n_history
-    return HistoryStep(compiled.__matmul__, width=width, n_history=n_history, dtype=dtype)

@@ -36,7 +36,7 @@ from ..eof.geometry import neighbor_indices, square_tiles
 from ..eof.options import checked_options
 from ..eof.products import DEFAULT_CHUNK
 from ..eof.records import RidgeFit, RidgeSelection
-from ..eof.stepping import grid_filter, static_step
+from ..eof.stepping import HistoryStep, grid_filter
 from .base import BasePredictor, ModeLike
 
 if TYPE_CHECKING:
@@ -473,7 +473,7 @@ class EOF(BasePredictor):
         self._online = (
             None if start is None else adaptive_run.ForgettingRun(start, dtype=self._dtype)
         )
-        self._stepper = static_step(
+        self._stepper = HistoryStep(
             self._step_filter, n_history=self.n_history_, dtype=self._dtype
         )
 
