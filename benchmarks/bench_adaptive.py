@@ -14,7 +14,11 @@ Targets (issue 13):
 - the adaptive EOF (``lf.EOF(adapt=True)``, local radius 2 on the 48 x 48 cases, global on
   the same cases at 24 x 24: one 5400 x 5400 eigendecomposition per refit at 48 x 48 is
   beyond the time of a benchmark run) the same, beside the static EOF of the same fit,
-  and no worse than the static EOF on the Keck tip/tilt telemetry.
+  and no worse than the static EOF on the Keck tip/tilt telemetry (its guard, on by
+  default, keeps the static filter where the refits do not predict better).
+  ``OPENBLAS_NUM_THREADS=1`` in the environment measures the refits with one BLAS
+  thread (small products whose threads wait for each other on a busy machine); the
+  JSON records the setting.
 
 Scores are the study's: residual RMS over the inner 7 m, piston removed, lag 2, 8000
 training frames; 12 000 test frames with the turn after 4000 of them (2 s). Seed 1; the
@@ -31,6 +35,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import statistics
 import sys
 import time
@@ -239,6 +244,12 @@ def _eof_case(
             "alpha_median": float(np.median(log.alpha)),
             "static_alpha": float(adaptive.forgetting_.alpha),
             "target": adaptive.target_,
+            # The guard's share of pixels predicted by the refits, before / after the turn.
+            "adopted": [
+                float(np.mean(log.adopted[log.refit_frames < t0])),
+                float(np.mean(log.adopted[log.refit_frames >= t0])),
+            ],
+            "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
         }
         for which in ("static", "adaptive"):
             rms = result.rms_nm[which]
@@ -300,6 +311,7 @@ def _eof_costs(*, quick: bool, kinds: tuple = EOF_KINDS, steps: int = 2000) -> d
             "period": period,
             "static_rank": static.rank_,
             "steps": int(frames.shape[0]),
+            "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
         }
     return out
 
@@ -366,7 +378,14 @@ def collect_eof(m: dict[str, Any]) -> list[BenchResult]:
                     f"static EOF {s['before']:.3f} before, {s['after_2s']:.3f} after (worst "
                     f"window {s['worst_window']:.2f}); {r['n_refits']} refits of "
                     f"{r['refit_cpu_s']:.2f} s CPU (median), alpha {r['alpha_median']:.0e} "
-                    f"(static {r['static_alpha']:.0e}), {r['failed_refits']} failed",
+                    f"(static {r['static_alpha']:.0e}), {r['failed_refits']} failed"
+                    + (
+                        f"; guard: refits predict {r['adopted'][0]:.2f} / {r['adopted'][1]:.2f} "
+                        f"of the pixels before / after the turn; BLAS threads "
+                        f"{r['blas_threads']}"
+                        if "adopted" in r
+                        else ""
+                    ),
                 )
             )
     for name, c in m.get("eof_costs", {}).items():
@@ -382,7 +401,8 @@ def collect_eof(m: dict[str, Any]) -> list[BenchResult]:
                 f"{c['static_step_us']:.0f} us "
                 f"(rank {c['static_rank']}), adaptive {c['amortised_us']:.0f} us with "
                 f"{c['n_refits']} refits; wall {c['static_step_wall_us']:.0f} and "
-                f"{c['amortised_wall_us']:.0f} us",
+                f"{c['amortised_wall_us']:.0f} us; BLAS threads "
+                f"{c.get('blas_threads', 'default')}",
             )
         )
         fps = c["period"] / c["refit_cpu_s"]

@@ -5,8 +5,9 @@ Adaptive EOF after a wind change
 A local EOF fitted while the wind blows one way learns, for every pixel, how the frames
 upwind of it move into it; after the wind turns that filter predicts the old flow.
 ``lf.EOF(adapt=True)`` keeps the regression's normal equations with a forgetting factor
-(0.998 per frame: a memory of about 500 frames) and refits the filter every 500 frames
-from the frames measured so far.
+(0.999 per frame: a memory of about 1000 frames) and refits the filter every 500 frames
+from the frames measured so far; its guard keeps the static filter for the pixels where
+the refits have not predicted better.
 """
 
 import matplotlib.pyplot as plt
@@ -44,11 +45,16 @@ print(result.table())
 # -------------------
 # ``adaptation_`` logs every refit of the last ``predict``: its frame (the targets of its
 # samples are at most that frame, so the filter that predicts frame ``f + lag`` has seen
-# only measured frames), the effective number of samples and the CPU time.
+# only measured frames), the effective number of samples, the share of the pixels the
+# refits predict (the guard's choice) and the CPU time.
 
 log = adaptive.adaptation_
-for frame, weight, cpu in zip(log.refit_frames, log.weight, log.cpu_seconds, strict=True):
-    print(f"refit after frame {frame}: {weight:.0f} effective samples, {cpu:.2f} s CPU")
+for frame, weight, share, cpu in zip(
+    log.refit_frames, log.weight, log.adopted, log.cpu_seconds, strict=True
+):
+    print(
+        f"refit after frame {frame}: {weight:.0f} samples, {share:.0%} of the pixels, {cpu:.2f} s"
+    )
 
 # %%
 # The running ratio to the integrator

@@ -7,6 +7,8 @@ target (<= 0.5x the integrator after the turn) on one side and a sanity floor on
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -116,7 +118,10 @@ def test_no_forgetting_and_a_refit_at_the_end_equal_the_static_fit_on_the_same_s
     g = d @ d.T
     alpha_abs = 1e-3 * np.trace(g) / g.shape[0]
     expected = np.linalg.solve(g + alpha_abs * np.eye(g.shape[0]), d @ p.T).T
-    np.testing.assert_allclose(run.coef, expected, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(run.candidate, expected, rtol=1e-8, atol=1e-10)
+    # The guard scored the static filter against itself (the only refit): it kept it.
+    np.testing.assert_array_equal(run.coef, eof.forgetting_.coef)
+    assert run.log().adopted.tolist() == [0.0]
 
 
 def test_before_the_first_refit_the_adaptive_filter_is_the_static_one():
@@ -136,6 +141,8 @@ def test_step_makes_the_decisions_of_predict(kind, reselect):
     np.testing.assert_allclose(stepped[:-2], predicted[2:], rtol=1e-9, atol=1e-9)
     assert eof.online_adaptation_.refit_frames.tolist() == list(range(63, 500, 64))
     assert eof.replay_info()["refit_frames"] == list(range(63, 497, 64))
+    offline = eof.replay_info()["adopted"]
+    assert eof.online_adaptation_.adopted.tolist()[: len(offline)] == offline
 
 
 def test_solve_decayed_recovers_an_exact_ar2_with_forgetting():
@@ -180,6 +187,9 @@ def test_on_a_wind_turn_the_adaptive_local_eof_recovers_and_the_static_does_not(
     assert 0.7 < static_ratio < 3.0  # the static filter predicts the old wind
     assert 1e-4 < adaptive_ratio < 0.5  # the issue's target, after 1 s instead of 2
     assert result.info["decisions"]["a"]["refit_frames"][0] == 249
+    refits = np.asarray(result.info["decisions"]["a"]["refit_frames"])
+    adopted = np.asarray(result.info["decisions"]["a"]["adopted"])
+    assert adopted[refits >= 1000 + 2000].min() > 0.9  # the guard hands over after the turn
 
 
 def test_options_are_checked():
@@ -189,6 +199,15 @@ def test_options_are_checked():
         Forgetting(factor=0.0)
     with pytest.raises(ValueError, match="period"):
         Forgetting(period=0)
+    with pytest.raises(ValueError, match="guard_margin"):
+        Forgetting(guard_margin=1.0)
+    with pytest.raises(ValueError, match="guard_fast"):
+        Forgetting(guard_fast=-0.1)
+    with pytest.raises(ValueError, match="guard_memory"):
+        Forgetting(guard_memory=0.0)
+    with pytest.raises(ValueError, match="guard"):
+        Forgetting(guard="yes")  # type: ignore[arg-type]
+    assert Forgetting(guard_memory=math.inf).guard_factor == 1.0
     with pytest.raises(ValueError, match="adapt"):
         lf.EOF(adapt="often").fit(lf.Modes(_series(100, 2, 0), dt=1e-3))
     with pytest.raises(ValueError, match="adapt"):
@@ -208,3 +227,97 @@ def test_options_are_checked():
     eof.adapt = {"factor": 0.99, "period": 50}  # a new period needs no refit
     eof.predict(test)
     assert eof.adaptation_.refit_frames[0] == 49
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_filter_error_equals_the_weighted_residuals_of_each_target(kind):
+    from lqgfourier.eof.forgetting import filter_error
+
+    x = _series(70, 5, 3)
+    lag, n, factor = 2, 2, 0.97
+    neighbors = (
+        None
+        if kind == "global"
+        else np.array([[0, 1, -1], [0, 1, 2], [1, 2, 3], [2, 3, 4], [3, 4, -1]])
+    )
+    eq = decayed_normal_equations(x, lag=lag, n_history=n, factor=factor, neighbors=neighbors)
+    rng = np.random.default_rng(4)
+    d, p = _histories(x, lag, n)
+    w = factor ** np.arange(d.shape[1])[::-1]
+    if kind == "global":
+        coef = rng.normal(size=(5, 10))
+        residual = p - coef @ d
+    else:
+        coef = rng.normal(size=(5, n, 3)) * (neighbors >= 0)[:, None, :]
+        dense = lf.eof.filter.fir_blocks(coef, neighbors, n)  # (n, p, p)
+        residual = p - np.concatenate(list(dense), axis=1) @ d
+    expected = np.sum(w * residual**2, axis=1)
+    got = filter_error(eq, coef, n_history=n, neighbors=neighbors)
+    np.testing.assert_allclose(got, expected, rtol=1e-9)
+
+
+def _tone(n_frames: int, change: int | None, seed: int) -> np.ndarray:
+    """Two noisy sinusoids (an exact AR(2) each); their frequencies change at ``change``."""
+    t = np.arange(n_frames)
+    f = np.where(t < (n_frames if change is None else change), 0.013, 0.041)
+    phase = 2 * np.pi * np.cumsum(np.stack([f, 1.3 * f], axis=1), axis=0)
+    return np.sin(phase) + 0.05 * np.random.default_rng(seed).normal(size=phase.shape)
+
+
+def _tone_eof(guard: bool, change: int | None, seed: int = 0) -> tuple[lf.EOF, lf.Modes]:
+    x = _tone(6000 + 3000, None if change is None else 6000 + change, seed)
+    data = lf.Modes(x, dt=1e-3)
+    # Ten frames of history on a 100-frame memory: the refits fit the noise, the
+    # 6000-frame static fit does not.
+    eof = lf.EOF(
+        lag=2,
+        n_history=10,
+        alpha=1e-6,
+        alpha_scale="relative",
+        target="absolute",
+        adapt={"factor": 0.99, "period": 100, "reselect": False, "guard": guard},
+    ).fit(data[:6000])
+    return eof, data[6000:]
+
+
+def test_on_stationary_data_the_guard_keeps_the_static_filter():
+    guarded, test = _tone_eof(True, None)
+    unguarded, _ = _tone_eof(False, None)
+    refitted = np.nanmean((test.values - unguarded.predict(test)) ** 2)
+    unguarded.adapt = None
+    static = np.nanmean((test.values - unguarded.predict(test)) ** 2)
+    assert refitted > 1.05 * static  # without the guard, adapting loses here
+    guarded_prediction = guarded.predict(test)
+    assert guarded.adaptation_.adopted.max() == 0.0
+    guarded.adapt = None
+    np.testing.assert_array_equal(guarded_prediction, guarded.predict(test))
+
+
+def test_after_a_change_the_guard_switches_to_the_refits():
+    eof, test = _tone_eof(True, 1000)
+    predicted = eof.predict(test)
+    log = eof.adaptation_
+    frames = log.refit_frames
+    assert log.adopted[frames < 1000].max() == 0.0  # stationary before the change
+    assert np.all(log.adopted[frames >= 1150] == 1.0)  # within two periods after it
+    static = eof.forgetting_.coef
+    eof.adapt = None
+    late = slice(1500, None)
+    adaptive_error = np.nanmean((test.values - predicted)[late] ** 2)
+    static_error = np.nanmean((test.values - eof.predict(test))[late] ** 2)
+    assert adaptive_error < 0.2 * static_error
+    assert static is eof.forgetting_.coef
+
+
+def test_the_guard_decides_causally():
+    eof, test = _tone_eof(True, 1000)
+    before = eof.predict(test)
+    log = eof.adaptation_
+    t0, lag = 1450, 2
+    perturbed = test.values.copy()
+    perturbed[t0:] += 5.0 * np.random.default_rng(9).normal(size=perturbed[t0:].shape)
+    after = eof.predict(test.with_array(perturbed))
+    np.testing.assert_array_equal(after[: t0 + lag], before[: t0 + lag])
+    early = log.refit_frames < t0
+    np.testing.assert_array_equal(eof.adaptation_.adopted[early], log.adopted[early])
+    assert not np.array_equal(eof.adaptation_.adopted, log.adopted)  # the noise counts

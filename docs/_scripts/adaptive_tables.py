@@ -95,7 +95,11 @@ def eof_tables(m: dict) -> str:
         "24 x 24 screens of the same atmosphere; cases not listed were not measured:\n\n"
         + table
         + "\nAdaptive EOF costs (single-14, steady wind, "
-        + f"{n_steps} steps, CPU time of the thread):\n\n"
+        + f"{n_steps} steps, CPU time of the thread, BLAS threads: "
+        + ", ".join(
+            sorted({str(c.get("blas_threads", "default")) for c in m["eof_costs"].values()})
+        )
+        + "):\n\n"
         + costs
         + f"\nKeck tip/tilt telemetry ({k['frames'][0]} training, {k['frames'][1]} test "
         "frames), residual RMS over the integrator's:\n\n"

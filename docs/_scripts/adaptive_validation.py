@@ -214,12 +214,18 @@ def main() -> None:
 EOF_OUT = ROOT / "docs" / "_generated" / "adaptive_validation_eof.rst"
 EOF_OPTIONS = {
     "local": [
-        {"factor": f, "period": p, "reselect": False}
-        for f, p in itertools.product((0.998, 0.999), (250, 500))
+        {"factor": 0.998, "period": 500, "reselect": False, "guard": False},
+        {"factor": 0.998, "period": 500, "reselect": False, "guard": True},
+        {"factor": 0.998, "period": 1000, "reselect": False, "guard": True},
+        {"factor": 0.999, "period": 500, "reselect": False, "guard": True},
     ],
-    "global": [{"factor": 0.998, "period": 500, "reselect": True}],
+    "global": [
+        {"factor": 0.998, "period": 500, "reselect": True, "guard": False},
+        {"factor": 0.998, "period": 500, "reselect": True, "guard": True},
+        {"factor": 0.999, "period": 500, "reselect": True, "guard": True},
+    ],
 }
-DEFAULT_EOF = {"factor": 0.998, "period": 500}
+DEFAULT_EOF = {"factor": 0.999, "period": 500, "guard": True}
 
 
 def warm(rms: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -252,6 +258,7 @@ def eof_case(stem: str, seed: int) -> list[list[str]]:
                 f"{recovery_s(static, base):.2f}",
                 ratio(static, T0 + 2000, None),
                 "-",
+                "-",
             ]
         )
         for options in EOF_OPTIONS[kind]:
@@ -263,7 +270,10 @@ def eof_case(stem: str, seed: int) -> list[list[str]]:
             rms = warm(pupil_rms(truth, fitted.predict(test), inner), base)
             log = fitted.adaptation_
             mark = " (default)" if {k: options[k] for k in DEFAULT_EOF} == DEFAULT_EOF else ""
-            name = f"{options['factor']}, {options['period']}, {options['reselect']}{mark}"
+            name = (
+                f"{options['factor']}, {options['period']}, {options['reselect']}, "
+                f"{options['guard']}{mark}"
+            )
             rows.append(
                 [
                     f"{stem}, seed {seed}",
@@ -273,6 +283,8 @@ def eof_case(stem: str, seed: int) -> list[list[str]]:
                     f"{recovery_s(rms, base):.2f}",
                     ratio(rms, T0 + 2000, None),
                     f"{np.median(log.cpu_seconds):.2f}",
+                    f"{np.mean(log.adopted[log.refit_frames < T0]):.2f} / "
+                    f"{np.mean(log.adopted[log.refit_frames >= T0]):.2f}",
                 ]
             )
             print(stem, seed, kind, name, rows[-1][2:], flush=True)
@@ -287,19 +299,21 @@ def eof_main() -> None:
     table = list_table(
         [
             "case",
-            "EOF: factor, period, reselect",
+            "EOF: factor, period, reselect, guard",
             "before the turn",
             "median alpha (relative)",
             "back to <= 0.5x after (s)",
             "ratio from 1 s after the turn",
             "refit (s CPU)",
+            "adopted before / after the turn",
         ],
         rows,
-        "16 26 10 12 12 12 12",
+        "14 24 9 10 10 10 9 14",
     )
     text = (
         HEADER + "Adaptive EOF, validation seeds 11 and 12 (ratios to the integrator; the "
-        "static row is the filter fitted once):\n\n"
+        "static row is the filter fitted once; adopted: the mean share of the pixels that "
+        "the refitted filter predicts, over the refits before and after the turn):\n\n"
         + table
         + f"\nMeasured by ``docs/_scripts/adaptive_validation.py --eof`` on {source_state()}, "
         f"in {time.perf_counter() - clock:.0f} s.\n"

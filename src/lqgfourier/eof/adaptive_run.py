@@ -4,7 +4,9 @@ A fitted ``lf.EOF(adapt=...)`` keeps a :class:`ForgettingStart` (the weighted no
 equations of its training frames and the static filter); each :meth:`~lqgfourier.EOF.predict`
 and each :meth:`~lqgfourier.EOF.reset` starts a :class:`ForgettingRun` from it, which adds
 the samples of every ``period`` frames to the equations of :mod:`lqgfourier.eof.forgetting`
-and refits, using only samples whose target has been measured.
+and refits, using only samples whose target has been measured. Its guard
+(``Forgetting(guard=True)``) keeps the static filter while the adaptive filters, scored on
+each period before they fit it, have done worse than the static one.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from .forgetting import (
     DecayedEquations,
     Forgetting,
     decayed_normal_equations,
+    filter_error,
     forgetting_options,
     select_alpha,
     solve_decayed,
@@ -190,13 +193,22 @@ class ForgettingLog:
         The newest frame of each refit: its samples' targets are at most this frame,
         and its filter predicts from the history ending there on.
     failed : ndarray of bool
-        Refits whose regularised system was singular (the filter in use was kept).
+        Refits whose regularised system was singular (the previous refit was kept).
     weight : ndarray of float
         Effective number of samples behind each refit.
     alpha : ndarray of float
         Relative regularisation of each refit.
     seconds, cpu_seconds : ndarray of float
         Wall and thread CPU time of each refit.
+    adopted : ndarray of float
+        The fraction of the targets (pixels or modes) that the refitted filter predicts
+        after each refit; the guard leaves the others to the static filter (1 without
+        the guard).
+    static_error, adaptive_error : ndarray of float
+        The guard's running errors at each refit, summed over the targets: the static
+        filter's and the adaptive filters' squared errors on the periods so far, each
+        period scored by the filter of the refit before it and forgotten over
+        ``guard_memory`` frames (NaN without the guard).
     """
 
     refit_frames: np.ndarray
@@ -205,6 +217,19 @@ class ForgettingLog:
     alpha: np.ndarray
     seconds: np.ndarray
     cpu_seconds: np.ndarray
+    adopted: np.ndarray
+    static_error: np.ndarray
+    adaptive_error: np.ndarray
+
+    def replay_info(self) -> dict[str, Any]:
+        """The refit frames and the guard's choices, as lists (for replay reports).
+
+        Returns
+        -------
+        dict
+            ``refit_frames`` and ``adopted``.
+        """
+        return {"refit_frames": self.refit_frames.tolist(), "adopted": self.adopted.tolist()}
 
 
 class ForgettingRun:
@@ -234,12 +259,15 @@ class ForgettingRun:
         self._start = start
         self._dtype = np.dtype(dtype)
         self.equations = start.equations
-        self.coef = start.coef
+        self.coef = start.coef  # the filter in use
+        self.candidate = start.coef  # the newest refit (the static filter before any)
         self.alpha = start.alpha
         self._compile()
         self.n_seen = 0
         self._last = -1  # newest target in the equations (the training ends before 0)
-        self._records: list[tuple[int, bool, float, float, float, float]] = []
+        # The guard's running errors per target: of the static and the adaptive filters.
+        self._errors: tuple[Any, Any] = (0.0, 0.0)
+        self._records: list[tuple[Any, ...]] = []
         self._ring: np.ndarray | None = None
         self._history: np.ndarray | None = None
 
@@ -266,25 +294,57 @@ class ForgettingRun:
             neighbors=s.neighbors,
             tiles=s.tiles,
         )
-        old = self.equations.decayed(s.options.factor, f - self._last)
-        self.equations = old + new
-        self._last = f
+        if s.options.guard:
+            # Neither filter has fitted these samples: the candidate is the refit of the
+            # equations before them, so the comparison is out of sample for both.
+            decay = s.options.guard_factor ** (f - self._last)
+            newest = tuple(
+                filter_error(new, c, n_history=s.n_history, neighbors=s.neighbors)
+                for c in (s.coef, self.candidate)
+            )
+            self._errors = (
+                decay * self._errors[0] + newest[0],
+                decay * self._errors[1] + newest[1],
+            )
         if s.options.reselect or (s.options.reselect is None and s.neighbors is None):
+            old = self.equations.decayed(s.options.factor, f - self._last)
             self.alpha = select_alpha(
                 old, new, form=s.form, n_history=s.n_history, neighbors=s.neighbors
             )
+        self.equations = self.equations.accumulate(new, s.options.factor, f - self._last)
+        self._last = f
         failed = False
         try:
-            self.coef = solve_decayed(
+            self.candidate = solve_decayed(
                 self.equations,
                 alpha=self.alpha,
                 form=s.form,
                 n_history=s.n_history,
                 neighbors=s.neighbors,
             )
-            self._compile()
-        except ValueError:  # singular: keep the filter in use
+        except ValueError:  # singular: keep the previous refit
             failed = True
+        if s.options.guard:
+            # One choice per system: per pixel for the local EOF (a row of the filter
+            # predicts one pixel from its own regression, so rows mix freely), one for
+            # the whole global filter, a joint regression whose rows are chosen together
+            # (per row, the choices of a few hundred noisy scores follow their noise).
+            # The first refit scores the static filter against itself and keeps it.
+            running, period = self._errors, newest
+            if s.neighbors is None:
+                running = tuple(np.sum(e, keepdims=True) for e in running)
+                period = tuple(np.sum(e, keepdims=True) for e in period)
+            chosen = (running[1] < (1.0 - s.options.guard_margin) * running[0]) | (
+                period[1] < s.options.guard_fast * period[0]
+            )
+            rows = np.broadcast_to(chosen, self._errors[0].shape)
+            shape = (-1,) + (1,) * (s.coef.ndim - 1)
+            self.coef = np.where(rows.reshape(shape), self.candidate, s.coef)
+            adopted = float(np.mean(rows))
+            errors = (float(np.sum(self._errors[0])), float(np.sum(self._errors[1])))
+        else:
+            self.coef, adopted, errors = self.candidate, 1.0, (math.nan, math.nan)
+        self._compile()
         self._records.append(
             (
                 f,
@@ -293,6 +353,8 @@ class ForgettingRun:
                 self.alpha,
                 time.perf_counter() - wall,
                 time.thread_time() - cpu,
+                adopted,
+                *errors,
             )
         )
 
@@ -387,6 +449,9 @@ class ForgettingRun:
             alpha=np.array([r[3] for r in rec], dtype=float),
             seconds=np.array([r[4] for r in rec], dtype=float),
             cpu_seconds=np.array([r[5] for r in rec], dtype=float),
+            adopted=np.array([r[6] for r in rec], dtype=float),
+            static_error=np.array([r[7] for r in rec], dtype=float),
+            adaptive_error=np.array([r[8] for r in rec], dtype=float),
         )
 
 

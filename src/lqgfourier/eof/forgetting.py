@@ -7,7 +7,11 @@ target is ``s`` frames old by ``lam**s``:
           \qquad B_t = \lambda^{\Delta} B_{t - \Delta} + \sum_s \lambda^{t - s} y(s) h(s)^H,
 
 and every ``period`` frames the filter is refitted, ``(G + alpha I) W = B`` with the
-static fit's relative ``alpha`` and target form. The new samples of a period are added in
+static fit's relative ``alpha`` and target form. With the guard (the default), each refit
+first scores the static filter and the adaptive one (fitted before the newest period) on
+the newest period's samples, which neither has fitted (:func:`filter_error`); the
+refitted filter is used only while the adaptive filters' exponentially weighted error so
+far is below the static filter's. The new samples of a period are added in
 one pass: scaling frame ``u`` of the block by ``lam**((U - u) / 2)`` makes each
 product carry its sample's weight times a constant per history block, which is divided
 out, so the global and the local normal equations of :mod:`lqgfourier.eof.normal_equations`
@@ -20,7 +24,7 @@ only measured frames. The runs (refits along the frames, ``step``) are in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +40,7 @@ __all__ = [
     "DecayedEquations",
     "Forgetting",
     "decayed_normal_equations",
+    "filter_error",
     "forgetting_options",
     "select_alpha",
     "solve_decayed",
@@ -49,8 +54,8 @@ class Forgetting:
     Parameters
     ----------
     factor : float, optional
-        Forgetting factor per frame, in (0, 1] (default 0.998: a memory of about 500
-        frames, 0.25 s at 2 kHz); 1 forgets nothing.
+        Forgetting factor per frame, in (0, 1] (default 0.999: a memory of about 1000
+        frames, 0.5 s at 2 kHz); 1 forgets nothing.
     period : int, optional
         Frames between refits (default 500).
     alpha : float or None, optional
@@ -64,6 +69,29 @@ class Forgetting:
         eigendecomposition per refit; :func:`select_alpha`). False keeps ``alpha``
         (one Cholesky per refit). None (default): True for the global EOF, whose
         memory holds fewer samples than it has features, False for the local EOF.
+    guard : bool, optional
+        At each refit, score the static filter and the adaptive filter in its last
+        version (fitted before the newest period) on the newest period's samples, and
+        predict each pixel of a local EOF (the whole global EOF: one choice) with the
+        refitted filter only while the
+        adaptive filters' error on it, summed over the periods with the weights of
+        ``guard_memory``, is below ``1 - guard_margin`` times the static filter's, or
+        the newest period's alone below ``guard_fast`` times it; otherwise with the
+        static filter (default True). False: always the refitted filter.
+    guard_memory : float or None, optional
+        Memory of the guard's running errors, frames: a period's errors weigh
+        ``exp(-age / guard_memory)`` (its samples among themselves as the forgetting
+        weighs them). None (default): the forgetting's memory, ``1 / (1 - factor)``;
+        ``math.inf`` forgets nothing.
+    guard_margin : float, optional
+        Relative margin by which the adaptive filters must beat the static one, in
+        [0, 1) (default 0.05): on stationary data their scores differ by noise, which
+        the margin keeps from swapping filters.
+    guard_fast : float, optional
+        A target also goes to the refitted filter when the newest period's error of the
+        adaptive filter is below this fraction of the static filter's (default 0.5):
+        after a change the running errors still remember the transient, the newest
+        period does not. 0 disables this.
 
     Raises
     ------
@@ -73,25 +101,50 @@ class Forgetting:
     Examples
     --------
     >>> import lqgfourier as lf
-    >>> round(lf.eof.Forgetting(factor=0.999).memory_frames, 6)
-    1000.0
+    >>> round(lf.eof.Forgetting(factor=0.998).memory_frames, 6)
+    500.0
     """
 
-    factor: float = 0.998
+    factor: float = 0.999
     period: int = 500
     alpha: float | None = None
     reselect: bool | None = None
+    guard: bool = True
+    guard_memory: float | None = None
+    guard_margin: float = 0.05
+    guard_fast: float = 0.5
 
     def __post_init__(self) -> None:
         factor = check_positive(self.factor, "factor")
         if factor > 1:
-            raise ValueError(f"factor must lie in (0, 1], got {factor}; e.g. factor=0.998")
+            raise ValueError(f"factor must lie in (0, 1], got {factor}; e.g. factor=0.999")
         object.__setattr__(self, "factor", factor)
         object.__setattr__(self, "period", check_int(self.period, "period", minimum=1))
         if self.alpha is not None:
             object.__setattr__(self, "alpha", check_positive(self.alpha, "alpha", allow_zero=True))
         if self.reselect not in (None, True, False):
             raise ValueError(f"reselect must be None, True or False, got {self.reselect!r}")
+        if self.guard not in (True, False):
+            raise ValueError(f"guard must be True or False, got {self.guard!r}")
+        if self.guard_memory is not None:
+            memory = self.guard_memory
+            if memory != math.inf:
+                memory = check_positive(memory, "guard_memory")
+            object.__setattr__(self, "guard_memory", float(memory))
+        margin = check_positive(self.guard_margin, "guard_margin", allow_zero=True)
+        if margin >= 1:
+            raise ValueError(f"guard_margin must lie in [0, 1), got {margin}; e.g. 0.05")
+        object.__setattr__(self, "guard_margin", margin)
+        fast = check_positive(self.guard_fast, "guard_fast", allow_zero=True)
+        if fast >= 1:
+            raise ValueError(f"guard_fast must lie in [0, 1), got {fast}; e.g. 0.5")
+        object.__setattr__(self, "guard_fast", fast)
+
+    @property
+    def guard_factor(self) -> float:
+        """The guard's forgetting factor per frame, ``exp(-1 / guard_memory)``."""
+        memory = self.memory_frames if self.guard_memory is None else self.guard_memory
+        return 1.0 if math.isinf(memory) else math.exp(-1.0 / memory)
 
     @property
     def memory_frames(self) -> float:
@@ -139,12 +192,15 @@ class DecayedEquations:
         ``sum_s w_s ||y(s)||^2``.
     weight : float
         ``sum_s w_s``, the effective number of samples.
+    target_energy : ndarray, shape (S, m)
+        ``sum_s w_s |y_q(s)|^2`` of each target (``energy`` summed over them).
     """
 
     gram: np.ndarray
     cross: np.ndarray
     energy: np.ndarray
     weight: float
+    target_energy: np.ndarray
 
     def decayed(self, factor: float, frames: int) -> DecayedEquations:
         """These equations ``frames`` frames later: every weight times ``factor**frames``.
@@ -162,8 +218,40 @@ class DecayedEquations:
         """
         scale = factor**frames
         return DecayedEquations(
-            self.gram * scale, self.cross * scale, self.energy * scale, self.weight * scale
+            self.gram * scale,
+            self.cross * scale,
+            self.energy * scale,
+            self.weight * scale,
+            self.target_energy * scale,
         )
+
+    def accumulate(self, new: DecayedEquations, factor: float, frames: int) -> DecayedEquations:
+        """``self.decayed(factor, frames) + new``, written into ``new``'s arrays.
+
+        Parameters
+        ----------
+        new : DecayedEquations
+            The newer samples' equations; its arrays are overwritten (pass your own).
+        factor : float
+            Forgetting factor per frame.
+        frames : int
+            Frames elapsed since these equations.
+
+        Returns
+        -------
+        DecayedEquations
+            Holding ``new``'s arrays.
+        """
+        scale = factor**frames
+        # One pass and no new (p, K, K) array: the local Grams are large.
+        for mine, theirs in (
+            (self.gram, new.gram),
+            (self.cross, new.cross),
+            (self.energy, new.energy),
+            (self.target_energy, new.target_energy),
+        ):
+            theirs += scale * mine
+        return replace(new, weight=new.weight + scale * self.weight)
 
     def __add__(self, other: DecayedEquations) -> DecayedEquations:
         return DecayedEquations(
@@ -171,6 +259,7 @@ class DecayedEquations:
             self.cross + other.cross,
             self.energy + other.energy,
             self.weight + other.weight,
+            self.target_energy + other.target_energy,
         )
 
 
@@ -238,6 +327,9 @@ def decayed_normal_equations(
         ne = history_normal_equations(scaled, lag=lag, n_history=n_history, chunk=chunk)
         gram, cross = ne.gram[None], ne.cross[None]
         energy = np.array([ne.target_energy], dtype=float)
+        # The targets are frames lag + n - 1 on, each scaled by its sample's weight.
+        targets = scaled[lag + n_history - 1 :]
+        target_energy = np.sum(np.abs(targets) ** 2, axis=0)[None]
         per_frame = x.shape[1]
     else:
         le = local_normal_equations(
@@ -245,11 +337,12 @@ def decayed_normal_equations(
         )
         gram, cross = le.gram, le.cross[:, None, :]
         energy = np.asarray(le.target_energy, dtype=float)
+        target_energy = energy[:, None]
         per_frame = neighbors.shape[1]
     d = _history_scale(factor, n_history, per_frame)
-    gram = gram / (factor**lag * np.outer(d, d))
+    gram /= factor**lag * np.outer(d, d)  # in place: the arrays are this call's own
     cross = cross / (factor ** (lag / 2.0) * d)
-    return DecayedEquations(gram, cross, energy, weight)
+    return DecayedEquations(gram, cross, energy, weight, target_energy)
 
 
 def _systems(eq: DecayedEquations, neighbors: np.ndarray | None, n_history: int) -> RidgeSystems:
@@ -378,3 +471,62 @@ def select_alpha(
     curve = holdout_curves(spectrum, [fits], [vals], np.asarray(alphas))[0]
     total = np.nansum(curve, axis=0)
     return float(np.asarray(alphas)[int(np.argmin(total))])
+
+
+def filter_error(
+    eq: DecayedEquations,
+    coef: np.ndarray,
+    *,
+    n_history: int,
+    neighbors: np.ndarray | None = None,
+) -> np.ndarray:
+    """The weighted squared error ``sum_s w_s |y_q(s) - f_q h(s)|^2`` of each target ``q``.
+
+    From the normal equations alone (``E - 2 Re <f, b> + f G f^H`` per target), in the
+    increment form: its smaller energy cancels less when the filter predicts well.
+
+    Parameters
+    ----------
+    eq : DecayedEquations
+        The samples to score on.
+    coef : ndarray
+        The filter in the absolute form, as :func:`solve_decayed` returns it: one row
+        ``f_q`` per target.
+    n_history : int
+        Frames in the history.
+    neighbors : ndarray of int, shape (p, a), optional
+        Local EOF; None: global.
+
+    Returns
+    -------
+    ndarray, shape (p,)
+        The error of each target (frame unit squared, times the samples' weights).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import decayed_normal_equations
+    >>> from lqgfourier.eof.forgetting import filter_error
+    >>> x = np.random.default_rng(0).normal(size=(50, 2))
+    >>> eq = decayed_normal_equations(x, lag=1, n_history=1, factor=1.0)
+    >>> err = filter_error(eq, np.eye(2), n_history=1)  # persistence: x(t + 1) = x(t)
+    >>> bool(np.allclose(err, np.sum(np.diff(x, axis=0) ** 2, axis=0)))
+    True
+    """
+    systems = increment_form(_systems(eq, neighbors, n_history))
+    w = np.array(coef, dtype=np.result_type(coef, systems.gram), copy=True)
+    if neighbors is None:
+        p = w.shape[0]
+        w[np.arange(p), np.arange(p)] -= 1.0
+        w = w[None]
+    else:
+        w[:, 0, neighbors.shape[1] // 2] -= 1.0
+        w = w.reshape(w.shape[0], 1, -1)
+    # The increments' energy per target: E_q - 2 Re B[q, self] + G[self, self].
+    s_idx = np.arange(eq.gram.shape[0])[:, None]
+    self_index = systems.self_index
+    own = np.take_along_axis(eq.cross, self_index[:, :, None], axis=2)[:, :, 0].real
+    energy = eq.target_energy - 2 * own + eq.gram[s_idx, self_index, self_index].real
+    fitted = np.einsum("smk,skl,sml->sm", w, systems.gram, w.conj(), optimize=True).real
+    mixed = np.einsum("smk,smk->sm", w, systems.cross.conj()).real
+    return np.asarray((energy - 2 * mixed + fitted).reshape(-1), dtype=float)

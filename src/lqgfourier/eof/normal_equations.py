@@ -527,7 +527,7 @@ def _assemble_local(
             edges = _edge_frames(reader, d, t0 - i, t1 - i, **window)
             if edges is not None:
                 xs, xl = edges[0][:, idx], edges[1][:, idx]  # (n_edge, p, a)
-                block -= np.einsum("epa,epb->pab", xs, _conj(xl))
+                block -= np.matmul(xs.transpose(1, 2, 0), _conj(xl).transpose(1, 0, 2))
             block *= pair_valid
             gram[:, i * a : (i + 1) * a, j * a : (j + 1) * a] = block
             if j > i:
@@ -539,7 +539,7 @@ def _assemble_local(
         edges = _edge_frames(reader, d, t0 + lag, t1 + lag, **window)
         if edges is not None:
             xs, xl = edges[0], edges[1][:, idx]
-            row -= np.einsum("ep,epa->pa", xs, _conj(xl))
+            row -= np.matmul(xs.T[:, None, :], _conj(xl).transpose(1, 0, 2))[:, 0]
         cross[:, j * a : (j + 1) * a] = row * valid
     energy = products[index[0]][geo.labels, geo.self_loc, geo.self_loc].real.copy()
     edges = _edge_frames(reader, 0, t0 + lag, hi, **window)

@@ -198,7 +198,7 @@ def solve_ridge_batched(
     >>> from lqgfourier.eof import solve_ridge_batched
     >>> g = np.stack([np.eye(2) * 3.0, np.eye(2) * 7.0])
     >>> coef, _ = solve_ridge_batched(g, np.array([[2.0, 1.0], [4.0, 0.0]]), alpha=1.0)
-    >>> coef.tolist()
+    >>> np.round(coef, 12).tolist()
     [[0.5, 0.25], [0.5, 0.0]]
     """
     gram = np.asarray(gram)
@@ -237,11 +237,20 @@ def solve_ridge_batched(
         raise ValueError(
             _singular_message(float(alpha), float(alpha_abs[first]), f" of pixel {first}")
         )
-    solution = np.linalg.solve(a, rhs)[:, :, 0]
+    assert chol is not None  # a failed factorisation raised above
+    solution = _cho_solve_batched(chol, rhs)[:, :, 0]
     coef = _conj(solution)
     if valid is not None:
         coef = np.where(valid, coef, 0.0)
     return coef, alpha_abs
+
+
+def _cho_solve_batched(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``(L L^H)^-1 rhs`` from the batched lower factors ``chol`` (half an LU solve)."""
+    try:  # scipy >= 1.15 batches its LAPACK wrappers
+        return np.asarray(scipy.linalg.cho_solve((chol, True), rhs, check_finite=False))
+    except ValueError:
+        return np.linalg.solve(chol @ _conj(chol.transpose(0, 2, 1)), rhs)
 
 
 def _first_not_pd(a: np.ndarray) -> int:
