@@ -6,12 +6,13 @@ Targets:
   ``pad_factor=1``, white noise on every pixel): the exact per-mode optimum is the lag-2
   error of the steady-state Kalman filter of the generator's own AR(1) model and the true
   noise (``lf.evaluation.exact_optimum``). PFC (``noise_var="auto"``, no edge handling on
-  the periodic square) within 1.05x of it, and the local EOF (history 3, radius 2, the
-  defaults of ``lf.EOF``: ``alpha="auto"``) within 1.05x of it, at the noise levels of
-  the noise study (``examples/sweeps/noise_study.toml``: 1, 2, 5, 10, 20 nm per pixel)
-  and at the issue's 30 nm. single-14 boiling, 48 x 48 pixels over 8 m, 6000 training
-  and 2000 test frames (the noise study's), seed 1; residual RMS over the full square,
-  piston removed, as the root mean square over the test frames.
+  the periodic square) within 1.05x of it, and the local EOF (radius 2, ``alpha="auto"``;
+  ``eof-local``: history 3, the default of ``lf.EOF``; ``eof-local-auto``:
+  ``n_history="auto"``, the history chosen by the criterion) within 1.05x of it, at the
+  noise levels of the noise study (``examples/sweeps/noise_study.toml``: 1, 2, 5, 10,
+  20 nm per pixel) and at the issue's 30 nm. single-14 boiling, 48 x 48 pixels over 8 m,
+  6000 training and 2000 test frames (the noise study's), seed 1; residual RMS over the
+  full square, piston removed, as the root mean square over the test frames.
 - **Supervisor**: over every window of 500 frames of the realistic battle
   (``lqgfourier battle --preset realistic``: single-14 and Maunakea boiling, 5 nm of
   noise, a 150-degree wind turn), the supervised predictor is <= 1.10x the integrator.
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -83,6 +85,7 @@ def _optimum_case(
     }
     if eof:
         predictors["eof-local"] = lf.EOF(lag=LAG, n_history=3, local_radius=2)
+        predictors["eof-local-auto"] = lf.EOF(lag=LAG, n_history="auto", local_radius=2)
     cpu = {}
     for name, p in predictors.items():
         clock = time.process_time()
@@ -104,10 +107,13 @@ def _optimum_case(
             "steady_rms_nm": steady,
             "steady_over_optimum": steady / optimum.rms_nm,
         }
-    model_eof = predictors.get("eof-local")
-    if isinstance(model_eof, lf.EOF):
-        out["eof_alpha_median_nm2"] = float(np.median(np.atleast_1d(model_eof.alpha_)))
-        out["eof_target"] = model_eof.target_
+    for name, model_eof in predictors.items():
+        if isinstance(model_eof, lf.EOF):
+            out[name]["alpha_median_nm2"] = float(np.median(np.atleast_1d(model_eof.alpha_)))
+            out[name]["target"] = model_eof.target_
+            out[name]["n_history"] = model_eof.n_history_
+            scores = {} if model_eof.selection_ is None else model_eof.selection_.history_scores
+            out[name]["history_scores"] = {str(k): v for k, v in scores.items()}
     return out
 
 
@@ -182,6 +188,8 @@ def measure(quick: bool, parts: tuple[str, ...] = ("optimum", "realistic", "keck
             _optimum_case(level, n=n, n_train=n_train, n_test=n_test) for level in levels
         ]
         out["optimum_sizes"] = [n, n_train, n_test]
+        # The fit's CPU time depends on it (batched small solves, see the EOF guide).
+        out["optimum_openblas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS")
     if "optimum-pfc" in parts:  # PFC alone, scored in the steady state too
         out["optimum_pfc"] = [
             _optimum_case(level, n=n, n_train=n_train, n_test=n_test, eof=False)
@@ -200,7 +208,9 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
     steady_pfc = {case["noise_nm"]: case for case in m.get("optimum_pfc", [])}
     for case in m.get("optimum", []):
         level = case["noise_nm"]
-        for name in ("pfc", "eof-local"):
+        for name in ("pfc", "eof-local", "eof-local-auto"):
+            if name not in case:
+                continue
             ratio = case[name]["over_optimum"]
             note = "all test frames"
             if name == "pfc" and level in steady_pfc:
@@ -222,9 +232,13 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
                     f" nm, model {case['integrator_model_nm']:.2f}); sizes "
                     f"{m['optimum_sizes']}; fit {case['fit_cpu_s'][name]:.1f} s CPU"
                     + (
-                        f"; EOF alpha {case['eof_alpha_median_nm2']:.3g} nm^2 (median), "
-                        f"{case['eof_target']} target"
-                        if name == "eof-local"
+                        f"; history {case[name]['n_history']} (criterion "
+                        + ", ".join(
+                            f"{k}: {v:.4g}" for k, v in case[name]["history_scores"].items()
+                        )
+                        + f"), alpha {case[name]['alpha_median_nm2']:.3g} nm^2 (median), "
+                        f"{case[name]['target']} target"
+                        if name.startswith("eof")
                         else ""
                     ),
                 )

@@ -409,3 +409,91 @@ def test_bad_selection_options_raise():
     ):
         with pytest.raises(ValueError, match=message):
             lf.EOF(**kwargs).fit(data)
+
+
+# -- n_history="auto" (issue 13) ---------------------------------------------------------
+def test_auto_history_candidates_stop_at_the_cost_cap():
+    from lqgfourier.eof.histories import HISTORY_MAX_ENTRIES, history_candidates
+
+    # A radius-2 local EOF (25 neighbours) on 48 x 48 pixels: 2304 (25 n)^2 Gram entries,
+    # 92 160 000 at n = 8 and 207 360 000 at n = 12, against the cap of 1.2e8.
+    assert HISTORY_MAX_ENTRIES == 120_000_000
+    big = history_candidates("auto", n_systems=2304, frame_features=25, n_frames=6000, lag=2)
+    assert big == ([3, 5, 8], True)
+    # 32 x 32: 1024 (25 n)^2 is 92 160 000 at n = 12, 163 840 000 at n = 16.
+    mid = history_candidates("auto", n_systems=1024, frame_features=25, n_frames=6000, lag=2)
+    assert mid[0] == [3, 5, 8, 12]
+    # The hold-out needs lag + n frames on each side: 40 frames allow n <= 18.
+    few = history_candidates("auto", n_systems=4, frame_features=1, n_frames=40, lag=2)
+    assert few[0] == [3, 5, 8, 12, 16]
+    # The first candidate is tried whatever its cost; explicit candidates all, not greedily.
+    huge = history_candidates("auto", n_systems=1, frame_features=10**5, n_frames=6000, lag=2)
+    assert huge[0] == [3]
+    assert history_candidates((8, 3), n_systems=1, frame_features=1, n_frames=99, lag=1) == (
+        [3, 8],
+        False,
+    )
+
+
+def test_greedy_history_search_stops_at_the_first_candidate_that_does_not_help():
+    from lqgfourier.eof.histories import search_histories
+
+    calls = []
+    curve = {3: 5.0, 5: 4.0, 8: 4.5, 12: 1.0}
+
+    def evaluate(n: int) -> float:
+        calls.append(n)
+        return curve[n]
+
+    best, scores = search_histories(evaluate, float, [3, 5, 8, 12], greedy=True)
+    assert best == 4.0 and scores == {3: 5.0, 5: 4.0, 8: 4.5} and calls == [3, 5, 8]
+    best, scores = search_histories(evaluate, float, [3, 5, 8, 12], greedy=False)
+    assert best == 1.0 and list(scores) == [3, 5, 8, 12]
+
+
+def _noisy_ar1(n_frames: int, n_modes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """AR(1) modes (coefficient 0.995, stationary RMS 10) and their measurements with
+    white noise of RMS 10: the optimal (Kalman) predictor averages tens of frames."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n_frames, n_modes))
+    x[0] = rng.normal(size=n_modes) * 10.0
+    for t in range(1, n_frames):
+        x[t] = 0.995 * x[t - 1] + rng.normal(size=n_modes) * 10.0 * np.sqrt(1 - 0.995**2)
+    return x, x + rng.normal(size=x.shape) * 10.0
+
+
+def test_auto_history_on_noisy_data_takes_a_longer_history_that_predicts_better():
+    truth, measured = _noisy_ar1(9000, 6, seed=21)
+    train = lf.Modes(measured[:6000], dt=1e-3)
+    test = lf.Modes(measured[6000:], dt=1e-3)
+    auto = lf.EOF(lag=2, n_history="auto", local_radius=0).fit(train)
+    three = lf.EOF(lag=2, n_history=3, local_radius=0).fit(train)
+    scores = auto.selection_.history_scores
+    assert list(scores) == [3, 5, 8, 12, 16, 24][: len(scores)]  # tried in order
+    assert auto.n_history_ == min(scores, key=scores.get) and auto.n_history_ >= 8
+
+    def test_mse(model: lf.EOF) -> float:
+        # Scored against the noiseless truth over the same frames (both warm after 30).
+        err = model.predict(test)[30:] - truth[6030:]
+        return float(np.mean(err**2))
+
+    # Seeded: 6 modes x 3000 frames; the longer history's gain is far above the spread.
+    assert test_mse(auto) < 0.9 * test_mse(three)
+
+
+def test_auto_history_on_screens_fits_the_local_and_the_global_eof():
+    screens = _frozen_flow(8, 400, seed=22)
+    local = lf.EOF(lag=2, n_history="auto", local_radius=1).fit(screens)
+    glob = lf.EOF(lag=2, n_history="auto", rank=None).fit(screens)
+    for model in (local, glob):
+        scores = model.selection_.history_scores
+        assert model.n_history_ == min(scores, key=scores.get) and 3 in scores
+        assert np.isfinite(model.predict(screens)[model.n_history_ + 1 :]).all()
+
+
+def test_auto_history_needs_the_criterion():
+    data = lf.Modes(random_walks(100, 2, seed=23), dt=1e-3)
+    with pytest.raises(ValueError, match="n_history='auto' needs alpha='auto'"):
+        lf.EOF(n_history="auto", alpha=1.0).fit(data)
+    with pytest.raises(ValueError, match="n_history must be an int, candidates or 'auto'"):
+        lf.EOF(n_history="long").fit(data)

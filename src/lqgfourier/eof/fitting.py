@@ -25,6 +25,7 @@ from .eigen import (
     ridge_spectrum,
     sample_spectrum,
 )
+from .histories import history_candidates, search_histories
 from .normal_equations import (
     HoldoutSplit,
     history_normal_equations,
@@ -39,7 +40,6 @@ from .ridge import regularisation, solve_ridge, solve_ridge_batched
 from .selection import (
     FORMS,
     RidgeSystems,
-    check_history,
     gcv_curves,
     holdout_curves,
     increment_form,
@@ -309,11 +309,6 @@ def _fixed(
     )
 
 
-def _candidates(n_history: int | Sequence[int]) -> list[int]:
-    checked = check_history(n_history, auto=True)
-    return [checked] if isinstance(checked, int) else list(checked)
-
-
 def _split_frame(n_frames: int, holdout: float, need: int) -> int:
     """First validation frame: ``holdout`` of the frames, each side holding a sample."""
     if n_frames < 2 * need:
@@ -332,9 +327,10 @@ def _run(
     n_frames: int,
     *,
     n_features: int,
+    n_systems: int,
     local: bool,
     lag: int,
-    n_history: int | Sequence[int],
+    n_history: int | Sequence[int] | str,
     alpha: float | str,
     alpha_scale: AlphaScale,
     target: str,
@@ -343,7 +339,9 @@ def _run(
     alphas: Sequence[float],
     rank: int | str | None,
 ) -> RidgeFit:
-    histories = _candidates(n_history)
+    histories, greedy = history_candidates(
+        n_history, n_systems=n_systems, frame_features=n_features, n_frames=n_frames, lag=lag
+    )
     if alpha != "auto":
         if len(histories) > 1:
             raise ValueError(
@@ -360,9 +358,8 @@ def _run(
             n_history=histories[0],
         )
     grid = np.asarray(alphas, dtype=float)
-    best: _Candidate | None = None
-    scores: dict[int, float] = {}
-    for n in histories:
+
+    def evaluate(n: int) -> _Candidate:
         n_samples = n_frames - lag - n + 1
         chosen_criterion = _criterion(criterion, n_samples, n * n_features, local=local)
         if chosen_criterion == "holdout":
@@ -370,7 +367,7 @@ def _run(
             full = ridge_systems(split.full)
         else:
             split, full = None, ridge_systems(build(n))
-        candidate = _select(
+        return _select(
             full,
             split,
             criterion=chosen_criterion,
@@ -381,11 +378,9 @@ def _run(
             split_frame=None if split is None else split.split,
             samples=None if build_samples is None else partial(build_samples, n),
         )
-        del split, full
-        scores[n] = candidate.score
-        if best is None or candidate.score < best.score:
-            best = candidate
-    assert best is not None and best.fit.selection is not None
+
+    best, scores = search_histories(evaluate, lambda c: c.score, histories, greedy=greedy)
+    assert best.fit.selection is not None
     return replace(best.fit, selection=replace(best.fit.selection, history_scores=scores))
 
 
@@ -393,7 +388,7 @@ def fit_global_ridge(
     frames: Any,
     *,
     lag: int,
-    n_history: int | Sequence[int],
+    n_history: int | Sequence[int] | str,
     alpha: float | str,
     mask: np.ndarray | None = None,
     alpha_scale: AlphaScale = "absolute",
@@ -413,8 +408,9 @@ def fit_global_ridge(
         Training frames, ``(n_frames, p)`` or ``(n_frames, *mask.shape)``.
     lag : int
         Frames between the newest history frame and the target.
-    n_history : int or sequence of int
-        History length, or candidates for the criterion (``alpha="auto"`` only).
+    n_history : int, sequence of int or "auto"
+        History length, or candidates for the criterion (``alpha="auto"`` only; ``"auto"``:
+        :data:`lqgfourier.eof.histories.HISTORY_CANDIDATES` within a cost cap).
     alpha : float or "auto"
         Regularisation, or ``"auto"``: the relative ``alpha`` of ``alphas`` that minimises
         the criterion.
@@ -481,6 +477,7 @@ def fit_global_ridge(
         build_samples,
         len(frames),
         n_features=_Frames(frames, mask, np.float64).n_features,
+        n_systems=1,
         local=False,
         lag=lag,
         n_history=n_history,
@@ -499,7 +496,7 @@ def fit_local_ridge(
     neighbors: np.ndarray,
     *,
     lag: int,
-    n_history: int | Sequence[int],
+    n_history: int | Sequence[int] | str,
     alpha: float | str,
     mask: np.ndarray | None = None,
     tiles: np.ndarray | None = None,
@@ -582,7 +579,8 @@ def fit_local_ridge(
         build_split,
         None,
         len(frames),
-        n_features=1,
+        n_features=int(np.shape(neighbors)[1]),
+        n_systems=int(np.shape(neighbors)[0]),
         local=True,
         lag=lag,
         n_history=n_history,

@@ -523,26 +523,33 @@ def reduced_rank_curve(
     return np.maximum(total[idx], 0.0) / float(validation.n_samples)
 
 
-def check_history(n_history: Any, *, auto: bool) -> int | tuple[int, ...]:
-    """``n_history`` checked: one length ``>= 1``, or candidates (``alpha="auto"`` only).
+def check_history(n_history: Any, *, auto: bool) -> int | tuple[int, ...] | str:
+    """``n_history`` checked: one length ``>= 1``, candidates or ``"auto"`` (those two
+    with ``alpha="auto"`` only).
 
     Parameters
     ----------
-    n_history : int or sequence of int
-        History length or candidates.
+    n_history : int, sequence of int or "auto"
+        History length, candidates, or ``"auto"`` (:mod:`lqgfourier.eof.histories`).
     auto : bool
         Whether ``alpha="auto"`` (the criterion) is there to choose among candidates.
 
     Returns
     -------
-    int or tuple of int
-        One length, or the sorted distinct candidates.
+    int, tuple of int or "auto"
+        One length, the sorted distinct candidates, or ``"auto"``.
 
     Raises
     ------
     ValueError
         For a value below 1, an empty sequence, or candidates without ``auto``.
     """
+    if isinstance(n_history, str):
+        if n_history != "auto":
+            raise ValueError(f"n_history must be an int, candidates or 'auto', got {n_history!r}")
+        if not auto:
+            raise ValueError("n_history='auto' needs alpha='auto' (the criterion chooses)")
+        return n_history
     if isinstance(n_history, int | np.integer) and not isinstance(n_history, bool):
         return check_int(n_history, "n_history", minimum=1)
     values = tuple(sorted({check_int(n, "n_history", minimum=1) for n in n_history}))

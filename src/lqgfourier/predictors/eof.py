@@ -74,9 +74,9 @@ class EOF(BasePredictor):
     lag : int, optional
         Frames between the newest history frame and the predicted frame, ``>= 1``
         (default 2).
-    n_history : int or sequence of int, optional
-        Frames in the history vector, ``>= 1`` (default 3); a sequence of candidates is
-        chosen among by the criterion (``alpha="auto"`` only; each costs one fit).
+    n_history : int, sequence of int or "auto", optional
+        Frames in the history vector, ``>= 1`` (default 3); candidates, or ``"auto"`` (the
+        EOF guide's grid, within a cost cap), chosen by the criterion (``alpha="auto"``).
     alpha : float or "auto", optional
         Ridge regularisation ``>= 0``, or ``"auto"`` (default): the relative value of
         ``alphas`` that minimises the criterion. A number is in the unit of
@@ -208,7 +208,7 @@ class EOF(BasePredictor):
         self,
         *,
         lag: int = 2,
-        n_history: int | Sequence[int] = 3,
+        n_history: int | Sequence[int] | Literal["auto"] = 3,
         alpha: float | Literal["auto"] = "auto",
         alpha_scale: Literal["absolute", "relative"] = "absolute",
         target: Literal["auto", "absolute", "increment"] = "auto",
