@@ -149,7 +149,8 @@ def test_step_reproduces_predict_and_reset_restarts(local_radius):
             np.testing.assert_allclose(outs[t], pred[t + 2], rtol=1e-10, atol=1e-9)
 
 
-@pytest.mark.parametrize("n_history", [1, 3])
+@pytest.mark.filterwarnings("error")  # 6 x 25 diagonals: scipy's COO conversion warns
+@pytest.mark.parametrize("n_history", [1, 3, 6])
 def test_grid_filter_applies_the_local_filter_to_whole_frames(n_history):
     # step() applies the local filter as diagonals on the full grid: on an annulus (rows
     # of unequal length, an inner edge) it must equal the pupil-pixel CSR filter.

@@ -64,11 +64,13 @@ def grid_filter(
     on_pupil: Any = compile_filter(coef, neighbors, n_history, dtype)
     on_pupil = on_pupil.tocoo()
     frame, pixel = np.divmod(on_pupil.col, pixels.size)
-    matrix = scipy.sparse.coo_array(
-        (on_pupil.data, (pixels[on_pupil.row], frame * n_grid + pixels[pixel])),
-        shape=(n_grid, n_history * n_grid),
-    )
-    return matrix.todia()
+    rows, cols = pixels[on_pupil.row], frame * n_grid + pixels[pixel]
+    # Built from its diagonals (scipy's layout: data[k, j] = A[j - offsets[k], j]), not
+    # by COO conversion, which warns above 100 diagonals (histories of 5 or more).
+    offsets, which = np.unique(cols - rows, return_inverse=True)
+    data = np.zeros((offsets.size, n_history * n_grid), dtype=on_pupil.dtype)
+    data[which, cols] = on_pupil.data
+    return scipy.sparse.dia_array((data, offsets), shape=(n_grid, n_history * n_grid))
 
 
 class HistoryStep:
