@@ -566,8 +566,7 @@ def _training(quick: bool) -> list[BenchResult]:
     text = (
         "# EOF residual versus training frames\n\n"
         f"`simulate('single-14', seed={SEED})`, lag 2, n_history 3, alpha='auto' (chosen "
-        "on the training set: hold-out on its last fifth, or GCV from "
-        f"{lf.eof.fitting.GCV_SAMPLES_PER_FEATURE:g} samples per feature), inner 7 m, "
+        "on the training set: the hold-out on its last fifth), inner 7 m, "
         f"{n_test} test frames after the training frames.\n\n{curve.table()}\n"
     )
     (RESULTS / f"{stem}.md").write_text(text)

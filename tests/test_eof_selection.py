@@ -361,17 +361,16 @@ def test_gcv_rank_curve_is_the_training_error_of_each_rank():
         assert value == pytest.approx(expected, rel=1e-8)
 
 
-def test_auto_criterion_is_gcv_from_enough_samples_per_feature():
-    per = lf.eof.fitting.GCV_SAMPLES_PER_FEATURE
+@pytest.mark.parametrize("per_feature", [1, 5, 50])
+def test_auto_criterion_is_the_holdout_at_any_size_and_gcv_only_on_request(per_feature):
     k = 3 * HIST  # 3 features x 3 history frames
-    few = int(per * k) - 1 + LAG + HIST - 1  # one sample short of the threshold
-    x = random_walks(few + 1, 3, seed=23)
+    x = random_walks(per_feature * k + LAG + HIST, 3, seed=23)
     options = {"lag": LAG, "n_history": HIST, "alpha": "auto", "chunk": 64}
-    assert lf.eof.fit_global_ridge(x[:few], **options).selection.criterion == "holdout"
-    assert lf.eof.fit_global_ridge(x, **options).selection.criterion == "gcv"
-    # The local EOF keeps the hold-out at any size.
+    assert lf.eof.fit_global_ridge(x, **options).selection.criterion == "holdout"
     local = lf.eof.fit_local_ridge(x, np.arange(3)[:, None], **options)
     assert local.selection.criterion == "holdout"
+    gcv = lf.eof.fit_global_ridge(x, **options, criterion="gcv")
+    assert gcv.selection.criterion == "gcv"
 
 
 def test_partial_spectrum_curves_match_the_complete_ones_above_the_margin():

@@ -58,7 +58,10 @@ from lqgfourier.eof import (
     ridge_spectrum,
     ridge_systems,
 )
-from lqgfourier.eof.fitting import GCV_SAMPLES_PER_FEATURE
+
+# The rule this page measured (commit 97140a8, replaced by the hold-out at every size):
+# GCV for the global EOF from this many training samples per feature.
+GCV_SAMPLES_PER_FEATURE = 5.0
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "_generated"
@@ -324,7 +327,7 @@ def rule_table(folder: Path | None) -> str:
             "best alpha in hindsight: test ratio (alpha, form)",
             "hold-out's choice",
             "GCV's choice",
-            "auto's test RMS / hindsight best",
+            "the 97140a8 rule's test RMS / hindsight best",
         ],
         rows,
         "22 10 20 16 16 16",

@@ -49,29 +49,18 @@ from .selection import (
     spectral_coef,
 )
 
-__all__ = ["GCV_SAMPLES_PER_FEATURE", "fit_global_ridge", "fit_local_ridge"]
+__all__ = ["fit_global_ridge", "fit_local_ridge"]
 
 
 Criterion = Literal["auto", "holdout", "gcv"]
 
 
-GCV_SAMPLES_PER_FEATURE = 5.0
-
-
-"""``criterion="auto"`` takes GCV for a global EOF with at least this many training
-samples per feature, the hold-out below (placed between the battle's quick and paper
-sizes on validation seed 2; see the EOF guide)."""
-
-
-def _criterion(criterion: str, n_samples: int, n_features: int, *, local: bool) -> Criterion:
-    """The criterion ``"auto"`` stands for: GCV with many samples per feature, else the
-    hold-out (whose fit block, a fraction smaller, then leads to a larger ``alpha`` than
-    the full refit needs when the test error still falls steeply with the frames)."""
-    if criterion != "auto":
-        return criterion  # type: ignore[return-value]
-    if local or n_samples < GCV_SAMPLES_PER_FEATURE * n_features:
-        return "holdout"
-    return "gcv"
+def _criterion(criterion: str) -> Criterion:
+    """The criterion ``"auto"`` stands for: the time-blocked hold-out. GCV treats
+    neighbouring frames as independent samples, and on slow frozen flow it can choose a
+    filter far worse than the quasi-integrator at any number of samples per feature
+    (the EOF guide); the hold-out scores frames that its filter has not seen."""
+    return "holdout" if criterion == "auto" else criterion  # type: ignore[return-value]
 
 
 # -- choosing ------------------------------------------------------------------------------
@@ -360,8 +349,7 @@ def _run(
     grid = np.asarray(alphas, dtype=float)
 
     def evaluate(n: int) -> _Candidate:
-        n_samples = n_frames - lag - n + 1
-        chosen_criterion = _criterion(criterion, n_samples, n * n_features, local=local)
+        chosen_criterion = _criterion(criterion)
         if chosen_criterion == "holdout":
             split = build_split(n, _split_frame(n_frames, holdout, lag + n))
             full = ridge_systems(split.full)
@@ -423,8 +411,7 @@ def fit_global_ridge(
         absolute form, the study's regression).
     criterion : {"auto", "holdout", "gcv"}, optional
         Time-blocked hold-out (the last ``holdout`` of the frames, then a refit on all),
-        GCV on all frames, or ``"auto"``: GCV from :data:`GCV_SAMPLES_PER_FEATURE` training
-        samples per feature up, the hold-out below (the local EOF: the hold-out).
+        GCV on all frames (on request only), or ``"auto"``: the hold-out.
     holdout : float, optional
         Fraction of the frames in the validation block.
     alphas : sequence of float, optional

@@ -91,10 +91,8 @@ class EOF(BasePredictor):
     criterion : {"auto", "holdout", "gcv"}, optional
         What ``"auto"`` minimises: the error on the last ``holdout`` of the training
         frames of a filter fitted on the others, or generalised cross-validation on all of
-        them (which treats neighbouring frames as independent and under-regularises with
-        few samples per feature). Default ``"auto"``: GCV for a global EOF with at least
-        :data:`lqgfourier.eof.fitting.GCV_SAMPLES_PER_FEATURE` training samples per
-        feature, the hold-out otherwise (see the EOF guide).
+        them (which treats neighbouring frames as independent and can under-regularise
+        badly). Default ``"auto"``: the hold-out (see the EOF guide).
     holdout : float, optional
         Fraction of the training frames in the validation block, in (0, 1); default 0.2.
     alphas : sequence of float, optional

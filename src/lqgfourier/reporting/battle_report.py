@@ -28,7 +28,6 @@ import numpy as np
 from .. import io as lfio
 from ..analysis.responses import frequency_response
 from ..core.metrics import strehl
-from ..eof.fitting import GCV_SAMPLES_PER_FEATURE
 from ..experiments.battle import AtmosphereOutcome, BattleResult
 from ..experiments.study import STUDY_CODE_FACTS, STUDY_CODE_PROVENANCE, STUDY_RESULTS
 from ..pfc.peak_fitting import fit_peaks
@@ -250,9 +249,7 @@ def _eof_section(report: Report, result: BattleResult) -> None:
         "increment `x(t + lag) - x(t)`), on the last 20 %, from one eigendecomposition of "
         "the early Gram; the best is refitted on every training frame. The dashed line is "
         "the quasi-integrator on the same validation block, which the increment form "
-        f"reaches as `alpha` grows. From {GCV_SAMPLES_PER_FEATURE:g} training samples per "
-        "feature up (the paper preset) the criterion is GCV on every training frame "
-        "instead, which needs no refit (the EOF guide). No test frame is used."
+        "reaches as `alpha` grows. No test frame is used."
     )
     for name, eof in shown:
         selection = eof.selection_
