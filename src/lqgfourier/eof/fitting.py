@@ -440,8 +440,8 @@ def fit_global_ridge(
     >>> from lqgfourier.eof import fit_global_ridge
     >>> x = np.cumsum(np.random.default_rng(0).normal(size=(600, 3)), axis=0)
     >>> fit = fit_global_ridge(x, lag=1, n_history=2, alpha="auto", chunk=256)
-    >>> fit.coef.shape, fit.selection.criterion  # 597 samples for 6 features: GCV
-    ((1, 3, 6), 'gcv')
+    >>> fit.coef.shape, fit.selection.criterion
+    ((1, 3, 6), 'holdout')
     """
     from .selection import DEFAULT_ALPHAS
 
