@@ -52,6 +52,30 @@ def _small_matvec(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return out
 
 
+def add_stencil(
+    flat: np.ndarray,
+    inner: np.ndarray,
+    term: np.ndarray,
+    stencil: tuple[tuple[int, int, float], ...],
+    *,
+    n: int,
+    lo: int,
+) -> None:
+    """``inner += L flat`` on the slice ``[lo, n^2 - lo)`` of flattened ``n x n`` frames.
+
+    ``L`` is the stencil ``(dy, dx, weight)``; ``term`` is scratch shaped like ``inner``.
+    Pixels at least ``lo`` from both ends keep every shifted slice in range; the ones
+    that read wrapped rows are masked by the caller.
+    """
+    for dy, dx, w in stencil:
+        shift = dy * n + dx
+        shifted = flat[..., lo + shift : n * n - lo + shift]
+        if w == 1.0:
+            inner += shifted
+        else:
+            inner += np.multiply(shifted, w, out=term)
+
+
 def _stencil(method: str) -> list[tuple[int, int, float]]:
     """Offsets ``(dy, dx, weight)`` of ``Delta`` or ``Delta^2`` (the Laplacian composed)."""
     if method == "harmonic":
@@ -270,14 +294,7 @@ class EdgeTransform:
         rho = np.zeros_like(flat)
         lo = reach * n + reach
         inner = rho[:, lo : n * n - lo]
-        term = np.empty_like(inner)
-        for dy, dx, w in self._stencil:
-            shift = dy * n + dx
-            shifted = flat[:, lo + shift : n * n - lo + shift]
-            if w == 1.0:
-                inner += shifted
-            else:
-                inner += np.multiply(shifted, w, out=term)
+        add_stencil(flat, inner, np.empty_like(inner), self._stencil, n=n, lo=lo)
         rho *= self._interior_mask.reshape(-1)
         rho[:, self._band] = band_and_mean[:, :-1]
         rho = rho.reshape(phase.shape)

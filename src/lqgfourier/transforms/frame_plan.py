@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.fft
 
-from .edge import EdgeTransform
+from .edge import EdgeTransform, add_stencil
 
 __all__ = ["FramePlan"]
 
@@ -76,18 +76,10 @@ class FramePlan:
         sources[-1] += (flat @ self._pupil_weights) / tr.size**2
         # The stencil on the interior, as in EdgeTransform.forward: rho outside
         # [lo, n^2 - lo) is never written, so it stays zero.
-        lo, rho, term = self._lo, self._rho, self._term
+        lo, rho = self._lo, self._rho
         inner = rho[lo : n * n - lo]
-        first = True
-        for dy, dx, w in tr._stencil:
-            shifted = flat[lo + dy * n + dx : n * n - lo + dy * n + dx]
-            if first:
-                np.multiply(shifted, w, out=inner)
-                first = False
-            elif w == 1.0:
-                inner += shifted
-            else:
-                inner += np.multiply(shifted, w, out=term)
+        inner.fill(0.0)
+        add_stencil(flat, inner, self._term, tr._stencil, n=n, lo=lo)
         rho *= self._interior
         rho[tr._band] = sources[:-1]
         out = scipy.fft.rfft(rho.reshape(n, n), n=tr.size, axis=-1)
