@@ -15,7 +15,9 @@ subprocess on the first ``n_train`` frames and measured there: the fit's wall ti
 peak anonymous memory (``RssAnon`` of ``/proc/self/status`` sampled every 10 ms, so the
 pages of the memory-mapped screens are not counted; ``ru_maxrss`` is recorded too),
 ``predict`` frames/s on the next ``n_test`` frames, and the median and p99 of 1 000 public
-``step`` calls after 100 warm-up steps. The predictors: the integrator, PFC with its default
+``step`` calls after 100 warm-up steps (for the EOF, again with float32 weights,
+``EOF.dtype = numpy.float32`` without a refit, with the ratio of the two predictions' RMS
+errors on the test frames). The predictors: the integrator, PFC with its default
 edge handling, the local EOF ``r = 2`` and the global EOF with its default low-rank filter
 (only up to :data:`GLOBAL_MAX_SIZE`, beyond which its Gram matrix of ``(3 N^2)^2`` float64
 no longer fits beside the other jobs of a shared machine: 6.1 GB at 96).
@@ -156,9 +158,29 @@ def _worker(name: str, size: int, n_train: int, n_test: int) -> dict[str, Any]:
     }
     if getattr(predictor, "rank_", None) is not None:
         row["rank"] = int(predictor.rank_)
+    if isinstance(predictor, lf.EOF):
+        row |= _float32_step(predictor, test, frames)
     row["blas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     row["fit_cpu_s"] = fit_cpu_s
     return row
+
+
+def _float32_step(predictor: Any, test: lf.Screens, frames: np.ndarray) -> dict[str, Any]:
+    """The same EOF's ``step`` with float32 weights (no refit), and what it costs in error."""
+    truth = np.asarray(test.phase)
+    errors = {}
+    for dtype in (np.float64, np.float32):
+        predictor.dtype = dtype
+        residual = predictor.predict(test) - truth
+        errors[dtype] = float(np.sqrt(np.nanmean(residual**2)))
+    steps, cpu = time_steps(predictor, frames, n_warm=N_STEP_WARM, n_steps=N_STEPS)
+    predictor.dtype = np.float64
+    return {
+        "step_float32_p50_us": float(np.percentile(steps, 50) / 1e3),
+        "step_float32_p99_us": float(np.percentile(steps, 99) / 1e3),
+        "step_float32_cpu_p99_us": float(np.percentile(cpu, 99) / 1e3),
+        "float32_rms_ratio": errors[np.float32] / errors[np.float64],
+    }
 
 
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -295,6 +317,13 @@ def results(data: dict[str, Any]) -> list[BenchResult]:
                 + (
                     f" (CPU p50 {row['step_cpu_p50_us']:.0f}, p99 {row['step_cpu_p99_us']:.0f} us)"
                     if "step_cpu_p50_us" in row
+                    else ""
+                )
+                + (
+                    f"; float32 step p50 {row['step_float32_p50_us']:.0f} us, p99 "
+                    f"{row['step_float32_p99_us']:.0f} us (RMS error "
+                    f"{row['float32_rms_ratio']:.5f}x float64's)"
+                    if "step_float32_p99_us" in row
                     else ""
                 )
                 + "; load "

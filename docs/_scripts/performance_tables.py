@@ -182,6 +182,7 @@ def size_table(rows: list[dict[str, Any]]) -> str:
                     "",
                     "",
                     "",
+                    "",
                 ]
             )
             continue
@@ -194,6 +195,7 @@ def size_table(rows: list[dict[str, Any]]) -> str:
                     f"{r.get('n_train', '')}",
                     threads,
                     f"failed: {r['error']}",
+                    "",
                     "",
                     "",
                     "",
@@ -214,6 +216,7 @@ def size_table(rows: list[dict[str, Any]]) -> str:
                 f"{r['predict_frames_per_s']:.0f}",
                 f"{r['step_p50_us']:.0f}",
                 f"{r['step_p99_us']:.0f}",
+                f"{r['step_float32_p99_us']:.0f}" if "step_float32_p99_us" in r else "",
                 f"{r['load_before']:.1f}",
             ]
         )
@@ -228,10 +231,11 @@ def size_table(rows: list[dict[str, Any]]) -> str:
             "predict (frames/s)",
             "step p50 (us)",
             "step p99 (us)",
+            "float32 step p99 (us)",
             "load",
         ],
         body,
-        "20 5 7 7 12 10 10 10 10 6",
+        "20 5 7 7 12 10 10 10 10 10 6",
     )
 
 
