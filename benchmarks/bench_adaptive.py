@@ -266,54 +266,177 @@ def _eof_case(
     return out
 
 
-def _step_times(static: Any, adaptive: Any, frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-frame (wall, CPU) microseconds of ``step`` over ``frames``, the better of two
-    runs each, static and adaptive interleaved so that both see the same load."""
+def _step_times(static: Any, adaptive: Any, frames: np.ndarray, **more: Any) -> dict[str, Any]:
+    """Per-frame (wall, CPU of the stepping thread, CPU of the process) microseconds of
+    ``step`` over ``frames``, the better of two runs each, the predictors interleaved so
+    that all see the same load. The process CPU runs until a background refit still
+    under way at the last frame is done (the worker's share of the frames)."""
 
-    def run(p: Any) -> tuple[float, float]:
+    def run(p: Any) -> tuple[float, float, float]:
         p.reset()
-        wall, cpu = time.perf_counter(), time.thread_time()
+        wall, cpu, total = time.perf_counter(), time.thread_time(), time.process_time()
         for frame in frames:
             p.step(frame)
-        return time.perf_counter() - wall, time.thread_time() - cpu
+        wall, cpu = time.perf_counter() - wall, time.thread_time() - cpu
+        online = getattr(p, "_online", None)  # the adaptive EOF's run of step()
+        if online is not None:
+            online.wait()
+        return wall, cpu, time.process_time() - total
 
-    times: dict[str, list[tuple[float, float]]] = {"static": [], "adaptive": []}
+    predictors = {"static": static, "adaptive": adaptive, **more}
+    times: dict[str, list[tuple[float, float, float]]] = {k: [] for k in predictors}
     for _ in range(2):
-        times["static"].append(run(static))
-        times["adaptive"].append(run(adaptive))
+        for k, p in predictors.items():
+            times[k].append(run(p))
     best = {k: min(t, key=lambda x: x[1]) for k, t in times.items()}
     return {k: 1e6 * np.array(t) / frames.shape[0] for k, t in best.items()}
 
 
+def _paced_steps(p: Any, frames: np.ndarray) -> dict[str, Any]:
+    """``step`` paced at the 2 kHz frame clock: frames late, and each step's wall time
+    (a step that waits for a background refit at its handover included)."""
+    p.reset()
+    slot, late, took = 1.0 / RATE_HZ, 0, []
+    start = time.perf_counter()
+    for i, frame in enumerate(frames):
+        wait = start + i * slot - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        else:
+            late += 1
+        clock = time.perf_counter()
+        p.step(frame)
+        took.append(time.perf_counter() - clock)
+    wall = time.perf_counter() - start
+    p._online.wait()
+    us = 1e6 * np.array(took)
+    return {
+        "paced_frames_per_s": frames.shape[0] / wall,
+        "paced_late_frames": late,
+        "paced_step_median_us": float(np.median(us)),
+        "paced_step_p99_us": float(np.percentile(us, 99)),
+        "paced_step_max_us": float(us.max()),
+        "paced_refit_s": p.online_adaptation_.seconds.tolist(),
+    }
+
+
 def _eof_costs(*, quick: bool, kinds: tuple = EOF_KINDS, steps: int = 2000) -> dict[str, Any]:
-    """Static and adaptive EOF step times on a steady wind, refits included (CPU)."""
+    """Static and adaptive EOF step times on a steady wind, refits included (CPU).
+
+    The adaptive EOF with its defaults (refits in the stepping thread) and with
+    ``background=True`` (refits in a worker thread, each used ``period`` frames
+    later): for the latter, two entries, the stepping thread's CPU per frame (what a
+    step costs the control loop) and the CPU of both threads per frame (what the
+    refits cost the machine).
+    """
     out: dict[str, Any] = {}
+    options = lf.eof.forgetting_options(True)
+    assert options is not None
     for name, radius, n in kinds:
         grid = 24 if quick else n
         screens = lf.atmosphere.simulate_boiling("single-14", n_frames=6000, seed=SEED, n=grid)
         train, test = screens.split(4000)
         adaptive = lf.EOF(lag=LAG, local_radius=radius, adapt=True).fit(train)
         static = _static_copy(adaptive)
+        background = copy.deepcopy(adaptive)
+        background.adapt = {"background": True}
         frames = np.asarray(test.phase)[:steps]
 
-        per_frame = _step_times(static, adaptive, frames)
-        log = adaptive.online_adaptation_
-        period = lf.eof.forgetting_options(True).period  # type: ignore[union-attr]
-        out[name] = {
+        per_frame = _step_times(static, adaptive, frames, background=background)
+        paced = _paced_steps(background, frames)
+        common = {
             "grid": grid,
             "static_step_us": float(per_frame["static"][1]),
             "static_step_wall_us": float(per_frame["static"][0]),
-            "amortised_us": float(per_frame["adaptive"][1]),
-            "amortised_wall_us": float(per_frame["adaptive"][0]),
-            "refit_cpu_s": float(np.median(log.cpu_seconds)),
-            "refit_s": float(np.median(log.seconds)),
-            "n_refits": int(log.refit_frames.size),
-            "period": period,
+            "period": options.period,
+            "stride": options.stride,
             "static_rank": static.rank_,
             "steps": int(frames.shape[0]),
             "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
         }
+        for key, p, column, label in (
+            (name, adaptive, 1, "in line"),
+            (f"{name}, background refits: stepping thread", background, 1, "stepping thread"),
+            (f"{name}, background refits: both threads", background, 2, "both threads"),
+        ):
+            log = p.online_adaptation_
+            out[key] = {
+                **common,
+                "refits": label,
+                "amortised_us": float(
+                    per_frame["adaptive" if p is adaptive else "background"][column]
+                ),
+                "amortised_wall_us": float(
+                    per_frame["adaptive" if p is adaptive else "background"][0]
+                ),
+                "refit_cpu_s": float(np.median(log.cpu_seconds)),
+                "refit_s": float(np.median(log.seconds)),
+                "n_refits": int(log.refit_frames.size),
+                **(paced if p is background else {}),
+            }
     return out
+
+
+VALIDATION_SEEDS = (11, 12)  # the defaults' seeds (docs/_scripts/adaptive_validation.py)
+
+
+# (stride, delay) pairs: the strides with the refits used at once, then the delays of
+# background refits (half a period, a whole period) at stride 8.
+STRIDE_OPTIONS = ((1, 0), (4, 0), (8, 0), (16, 0), (8, 250), (8, 500))
+
+
+def validate_stride(grid: int, pairs: tuple = STRIDE_OPTIONS) -> list[dict[str, Any]]:
+    """``Forgetting(stride=..., delay=...)`` of the local EOF on the validation seeds.
+
+    The cases of ``docs/_scripts/adaptive_validation.py`` (single-14 and Maunakea, the
+    wind turning 150 deg after 2000 of 6000 test frames, 4000 training frames), at
+    ``grid`` pixels, scored as this benchmark scores; never seed 1, the benchmark's.
+    """
+    rows = []
+    for stem, seed in ((s, k) for s in ("single-14", "maunakea") for k in VALIDATION_SEEDS):
+        layers = lf.atmosphere.profile(stem, seed=seed)
+        turn = lf.atmosphere.Schedule(wind=[lf.atmosphere.WindChange(3.0, turn_deg=150.0)])
+        screens = lf.atmosphere.simulate_boiling(
+            lf.atmosphere.with_schedule(layers, turn),
+            n_frames=10_000,
+            seed=seed,
+            n=grid,
+            diameter=8.0,
+        )
+        train, test = screens.split(4000)
+        pupil = test.inner_mask(7.0)
+        base = lf.replay(lf.Integrator(lag=LAG).fit(train), test, eval_mask=pupil).rms_nm
+        fitted = lf.EOF(lag=LAG, local_radius=2, adapt=True).fit(train)
+        tiles = lf.eof.square_tiles(np.asarray(train.pupil), 2)
+        for stride, delay in pairs:
+            options = lf.eof.Forgetting(stride=stride, delay=delay)
+            fitted.forgetting_ = lf.eof.start_forgetting(
+                train.phase, mask=train.pupil, options=options, fitted=fitted, tiles=tiles
+            )
+            fitted.adapt = options
+            rms = lf.replay(fitted, test, eval_mask=pupil).rms_nm["eof"]
+            ratios = _window_ratios(rms, base["integrator"])
+            log = fitted.adaptation_
+            late = slice(4000, None)  # from 1 s after the turn
+            rows.append(
+                {
+                    "case": f"{stem}, seed {seed}",
+                    "grid": grid,
+                    "stride": stride,
+                    "delay": delay,
+                    "before": float(
+                        np.nanmean(rms[LAG + 1 : 2000])
+                        / np.nanmean(base["integrator"][LAG + 1 : 2000])
+                    ),
+                    "recovery_s": _recovery_s(ratios, 2000, 0.5),
+                    "after_1s": float(
+                        np.nanmean(rms[late]) / np.nanmean(base["integrator"][late])
+                    ),
+                    "refit_cpu_s": float(np.median(log.cpu_seconds)),
+                }
+            )
+            print(rows[-1], flush=True)
+    return rows
 
 
 def _keck_eof() -> dict[str, Any]:
@@ -397,14 +520,24 @@ def collect_eof(m: dict[str, Any]) -> list[BenchResult]:
                 "x",
                 "<= 2",
                 ratio <= 2.0,
-                f"CPU per frame over {c.get('steps', 2000)} steps: static "
-                f"{c['static_step_us']:.0f} us "
+                f"CPU per frame ({c.get('refits', 'in line')}) over {c.get('steps', 2000)} "
+                f"steps: static {c['static_step_us']:.0f} us "
                 f"(rank {c['static_rank']}), adaptive {c['amortised_us']:.0f} us with "
-                f"{c['n_refits']} refits; wall {c['static_step_wall_us']:.0f} and "
-                f"{c['amortised_wall_us']:.0f} us; BLAS threads "
-                f"{c.get('blas_threads', 'default')}",
+                f"{c['n_refits']} refits (stride {c.get('stride', 1)}); wall "
+                f"{c['static_step_wall_us']:.0f} and {c['amortised_wall_us']:.0f} us; BLAS "
+                f"threads {c.get('blas_threads', 'default')}"
+                + (
+                    f"; paced at 2 kHz: {c['paced_frames_per_s']:.0f} frames/s, "
+                    f"{c['paced_late_frames']} late, step wall median "
+                    f"{c['paced_step_median_us']:.0f} us, p99 {c['paced_step_p99_us']:.0f} us, "
+                    f"max {c['paced_step_max_us']:.0f} us"
+                    if "paced_frames_per_s" in c
+                    else ""
+                ),
             )
         )
+        if c.get("refits", "in line") != "in line":
+            continue  # the same refits as the line before: one rate
         fps = c["period"] / c["refit_cpu_s"]
         results.append(
             BenchResult(
@@ -525,7 +658,14 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     path = Path(sys.argv[sys.argv.index("--json") + 1]) if "--json" in sys.argv else None
-    if "--eof-only" in sys.argv:
+    if "--eof-stride-validation" in sys.argv:
+        # python bench_adaptive.py --eof-stride-validation 48 --json results/adaptive_stride.json
+        grid = int(sys.argv[sys.argv.index("--eof-stride-validation") + 1])
+        found = {f"{grid} px": validate_stride(grid)}
+        if path is not None:
+            old = json.loads(path.read_text()) if path.exists() else {}
+            path.write_text(json.dumps({**old, **found}, indent=1) + "\n")
+    elif "--eof-only" in sys.argv:
         # Parts in turn, each merged into the JSON as soon as measured (a loaded machine
         # may not finish them all); --eof-cases N and --eof-kinds local|global restrict.
         n_cases = (

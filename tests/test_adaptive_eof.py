@@ -82,7 +82,7 @@ def _fitted(kind: str, **adapt) -> tuple[lf.EOF, lf.Modes, lf.Modes]:
 @pytest.mark.parametrize("kind", ["global", "local"])
 def test_block_refits_accumulate_the_brute_force_decayed_sums(kind):
     factor, period, lag, n = 0.99, 100, 2, 3
-    eof, train, test = _fitted(kind, factor=factor, period=period)
+    eof, train, test = _fitted(kind, factor=factor, period=period, stride=1)  # every sample
     run = ForgettingRun(eof.forgetting_, dtype=np.float64)
     run.predict(test.values[:350])
     f = 299  # the last refit: samples with targets <= 299 of the run
@@ -106,7 +106,7 @@ def test_block_refits_accumulate_the_brute_force_decayed_sums(kind):
 
 
 def test_no_forgetting_and_a_refit_at_the_end_equal_the_static_fit_on_the_same_samples():
-    eof, train, test = _fitted("global", factor=1.0, period=300)
+    eof, train, test = _fitted("global", factor=1.0, period=300, stride=1)
     run = ForgettingRun(eof.forgetting_, dtype=np.float64)
     run.predict(test.values[:302])  # one refit, at frame 299: every test target <= 299
     d = np.concatenate(
@@ -321,3 +321,207 @@ def test_the_guard_decides_causally():
     early = log.refit_frames < t0
     np.testing.assert_array_equal(eof.adaptation_.adopted[early], log.adopted[early])
     assert not np.array_equal(eof.adaptation_.adopted, log.adopted)  # the noise counts
+
+
+# -- stride, delay, background (the costs of a refit) --------------------------------------
+def _sampled_sums(x, lag, n, factor, stride, offset, neighbors=None):
+    """Brute force: the weighted Gram / cross of the samples s = s_max - offset - k stride."""
+    d, p = _histories(x, lag, n)
+    age = np.arange(d.shape[1])[::-1]  # samples from the newest (age 0)
+    keep = (age >= offset) & ((age - offset) % stride == 0)
+    w = factor ** age[keep]
+    d, p = d[:, keep], p[:, keep]
+    if neighbors is None:
+        return (d * w) @ d.T, (p * w) @ d.T, w.sum()
+    grams, crosses = [], []
+    n_feat = x.shape[1]
+    for q in range(n_feat):
+        cols = np.concatenate([neighbors[q] + n_feat * j for j in range(n)])
+        ok = np.concatenate([neighbors[q] >= 0] * n)
+        dq = np.where(ok[:, None], d[np.where(ok, cols, 0)], 0.0)
+        grams.append((dq * w) @ dq.T)
+        crosses.append((p[q] * w) @ dq.T)
+    return np.stack(grams), np.stack(crosses), w.sum()
+
+
+_NEIGHBORS = np.array([[0, 1, -1], [0, 1, 2], [1, 2, 3], [2, 3, 4], [3, 4, -1]])
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+@pytest.mark.parametrize(("stride", "offset"), [(1, 0), (3, 0), (3, 2), (7, 4)])
+def test_strided_equations_equal_explicit_weighted_sums_of_the_sampled_frames(
+    kind, stride, offset
+):
+    x = _series(90, 5, 6)
+    lag, n, factor = 2, 3, 0.96
+    neighbors = None if kind == "global" else _NEIGHBORS
+    # chunk=4: several chunks of samples are summed
+    eq = decayed_normal_equations(
+        x,
+        lag=lag,
+        n_history=n,
+        factor=factor,
+        neighbors=neighbors,
+        stride=stride,
+        offset=offset,
+        chunk=4,
+    )
+    gram, cross, weight = _sampled_sums(x, lag, n, factor, stride, offset, neighbors)
+    if kind == "global":
+        np.testing.assert_allclose(eq.gram[0], gram, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(eq.cross[0], cross, rtol=1e-12, atol=1e-9)
+    else:
+        np.testing.assert_allclose(eq.gram, gram, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(eq.cross[:, 0], cross, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(eq.weight, weight, rtol=1e-13)
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_stride_one_equals_the_lagged_product_equations_of_scaled_frames(kind):
+    # The method before strides: frames scaled by factor**((U - u) / 2), the lagged
+    # products of lqgfourier.eof.normal_equations, a constant per block divided out.
+    x = _series(200, 5, 7)
+    lag, n, factor = 2, 3, 0.97
+    scale = factor ** ((x.shape[0] - 1 - np.arange(x.shape[0])) / 2.0)
+    per_frame = 5 if kind == "global" else 3
+    d = np.repeat(factor ** (np.arange(n) / 2.0), per_frame)
+    if kind == "global":
+        ne = lf.eof.history_normal_equations(x * scale[:, None], lag=lag, n_history=n)
+        gram, cross = ne.gram[None], ne.cross[None]
+        eq = decayed_normal_equations(x, lag=lag, n_history=n, factor=factor)
+    else:
+        ne = lf.eof.local_normal_equations(x * scale[:, None], _NEIGHBORS, lag=lag, n_history=n)
+        gram, cross = ne.gram, ne.cross[:, None]
+        eq = decayed_normal_equations(x, lag=lag, n_history=n, factor=factor, neighbors=_NEIGHBORS)
+    gram = gram / (factor**lag * np.outer(d, d))
+    cross = cross / (factor ** (lag / 2.0) * d)
+    np.testing.assert_allclose(eq.gram, gram, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(eq.cross, cross, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_strided_refits_accumulate_the_brute_force_sums_on_one_grid(kind):
+    # period 100 is no multiple of the stride 3: each block continues the grid of the
+    # targets t with (t + 1) % 3 == 0 (t counted from the run's first frame).
+    factor, period, lag, n, stride = 0.99, 100, 2, 3, 3
+    eof, train, test = _fitted(kind, factor=factor, period=period, stride=stride)
+    run = ForgettingRun(eof.forgetting_, dtype=np.float64)
+    run.predict(test.values[:350])
+    f = 299
+    assert run.log().refit_frames.tolist() == [99, 199, 299]
+    both = np.concatenate([train.values, test.values[: f + 1]])
+    # On the joined frames the grid is every third target counted back from the newest
+    # (f, whose (f + 1) % 3 == 0); no sample straddles the training's end and the run,
+    # whose targets are the run's frames >= lag + n - 1 = 4 ... and the training's.
+    d, p = _histories(both, lag, n)
+    targets = np.arange(n - 1, both.shape[0] - lag) + lag - train.n_frames  # run frames
+    first_run = lag + n - 1  # the run's first target with a whole history in the run
+    keep = ((targets + 1) % stride == 0) & ((targets < 0) | (targets >= first_run))
+    w = factor ** (f - targets[keep])
+    d, p = d[:, keep], p[:, keep]
+    gram, cross = (d * w) @ d.T, (p * w) @ d.T
+    if kind == "global":
+        np.testing.assert_allclose(run.equations.gram[0], gram, rtol=1e-9)
+        np.testing.assert_allclose(run.equations.cross[0], cross, rtol=1e-9)
+    else:
+        for q in range(4):
+            idx = [q, q + 4, q + 8]
+            np.testing.assert_allclose(run.equations.gram[q], gram[np.ix_(idx, idx)], rtol=1e-9)
+            np.testing.assert_allclose(run.equations.cross[q, 0], cross[q, idx], rtol=1e-9)
+    np.testing.assert_allclose(run.equations.weight, w.sum(), rtol=1e-12)
+
+
+def test_the_batched_local_solve_equals_numpy_solves():
+    from lqgfourier.eof.tile_systems import solve_systems
+
+    rng = np.random.default_rng(8)
+    for dtype in (float, complex):
+        h = rng.normal(size=(30, 40, 6)).astype(dtype)
+        if dtype is complex:
+            h = h + 1j * rng.normal(size=h.shape)
+        gram = np.einsum("pnk,pnl->pkl", h, h.conj())
+        valid = np.ones((30, 6), bool)
+        valid[4, 1] = False
+        gram[4, 1, :] = gram[4, :, 1] = 0.0
+        cross = rng.normal(size=(30, 6)).astype(dtype)
+        cross[4, 1] = 0.0
+        got = solve_systems(gram, cross, alpha=1e-3, valid=valid)
+        for q in range(30):
+            ok = valid[q]
+            g = gram[q][np.ix_(ok, ok)]
+            a = g + 1e-3 * np.trace(g).real / ok.sum() * np.eye(ok.sum())
+            expected = np.linalg.solve(a, cross[q, ok].conj()).conj()
+            np.testing.assert_allclose(got[q, ok], expected, rtol=1e-10)
+            assert np.all(got[q, ~ok] == 0)
+    singular = np.stack([np.eye(3), np.zeros((3, 3))])
+    with pytest.raises(ValueError, match="pixel 1"):
+        solve_systems(singular, np.ones((2, 3)), alpha=0.0, valid=np.ones((2, 3), bool))
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_a_refit_is_used_delay_frames_later_in_predict_and_in_background_step(kind):
+    delay, period = 20, 64
+    eof, _, test = _fitted(kind, factor=0.98, period=period, delay=delay, guard=False)
+    predicted = eof.predict(test)
+    eof.adapt = {"factor": 0.98, "period": period, "reselect": False, "guard": False}
+    undelayed = eof.predict(test)
+    eof.adapt = None
+    static = eof.predict(test)
+    # Row t of predict is the estimate of frame t (history ending at t - lag = t - 2).
+    first_refit = period - 1
+    until = first_refit + delay + 2  # histories before the first refit's filter is used
+    # (to rounding: the run applies its filter in segments, the static one at once)
+    np.testing.assert_allclose(predicted[:until], static[:until], rtol=1e-12, atol=1e-9)
+    assert not np.allclose(predicted[until : until + 5], static[until : until + 5], rtol=1e-6)
+    np.testing.assert_allclose(
+        undelayed[: first_refit + 2], static[: first_refit + 2], rtol=1e-12, atol=1e-9
+    )
+    assert not np.allclose(
+        undelayed[first_refit + 2 : until], static[first_refit + 2 : until], rtol=1e-6
+    )
+    eof.adapt = {
+        "factor": 0.98,
+        "period": period,
+        "reselect": False,
+        "guard": False,
+        "background": True,
+        "delay": delay,
+    }
+    eof.reset()
+    stepped = np.stack([eof.step(frame) for frame in test.values])
+    np.testing.assert_allclose(stepped[:-2], predicted[2:], rtol=1e-9, atol=1e-9)
+    assert eof.online_adaptation_.refit_frames.tolist() == list(range(63, 500, 64))
+
+
+def test_background_refits_run_in_a_worker_thread_and_are_waited_for():
+    eof, _, test = _fitted("local", factor=0.98, period=64, background=True)
+    assert eof.forgetting_.options.handover_delay == 64  # the period
+    run = ForgettingRun(eof.forgetting_, dtype=np.float64)
+    for frame in test.values[:64]:
+        run.step(frame)
+    worker = run._pending[1]
+    assert worker is not None and worker.name == "eof-refit"
+    run.wait()
+    assert not worker.is_alive() and run.log().refit_frames.tolist() == [63]
+
+
+def test_stride_delay_and_background_options_are_checked():
+    with pytest.raises(ValueError, match="stride"):
+        Forgetting(stride=0)
+    with pytest.raises(ValueError, match="delay"):
+        Forgetting(delay=-1)
+    with pytest.raises(ValueError, match="delay"):
+        Forgetting(period=100, delay=101)
+    with pytest.raises(ValueError, match="background"):
+        Forgetting(background="yes")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="offset"):
+        decayed_normal_equations(
+            np.ones((10, 2)), lag=1, n_history=1, factor=0.9, stride=2, offset=2
+        )
+    assert Forgetting(period=100).handover_delay == 0
+    assert Forgetting(period=100, background=True).handover_delay == 100
+    assert Forgetting(period=100, background=True, delay=0).handover_delay == 0
+    eof, _, test = _fitted("global", factor=0.99, stride=2)
+    eof.adapt = {"factor": 0.99, "stride": 3}
+    with pytest.raises(ValueError, match="forgetting stride"):
+        eof.predict(test)

@@ -61,6 +61,13 @@ PREDICTOR_FACTORIES: dict[str, Callable[[int], lf.Predictor]] = {
     "eof-local-adaptive": lambda lag: lf.EOF(
         lag=lag, n_history=3, local_radius=0, adapt={"period": 64}
     ),
+    # Every third sample, each refit's filter used 16 frames after it (as in background).
+    "eof-local-adaptive-strided": lambda lag: lf.EOF(
+        lag=lag,
+        n_history=3,
+        local_radius=0,
+        adapt={"period": 64, "stride": 3, "delay": 16, "background": True},
+    ),
 }
 
 N_FRAMES = 2200  # long enough for PFC's Welch windows (nperseg 1024) in training

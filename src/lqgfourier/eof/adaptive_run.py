@@ -6,12 +6,15 @@ and each :meth:`~lqgfourier.EOF.reset` starts a :class:`ForgettingRun` from it, 
 the samples of every ``period`` frames to the equations of :mod:`lqgfourier.eof.forgetting`
 and refits, using only samples whose target has been measured. Its guard
 (``Forgetting(guard=True)``) keeps the static filter while the adaptive filters, scored on
-each period before they fit it, have done worse than the static one.
+each period before they fit it, have done worse than the static one. With
+``Forgetting(background=True)``, ``step`` computes each refit in a worker thread; the
+refit's filter is used ``delay`` frames after it, in ``predict`` and ``step`` alike.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -22,14 +25,15 @@ from .filter import compile_filter
 from .forgetting import (
     DecayedEquations,
     Forgetting,
-    decayed_normal_equations,
-    filter_error,
+    _filter_errors,
+    _sampled_equations,
     forgetting_options,
     select_alpha,
     solve_decayed,
 )
 from .products import DEFAULT_CHUNK
 from .ridge import regularisation
+from .tile_systems import TilePlan
 
 __all__ = [
     "ForgettingLog",
@@ -64,6 +68,8 @@ class ForgettingStart:
         The target form of the refits (the static fit's).
     alpha : float
         Relative regularisation of the refits.
+    plan : object or None
+        Where the local EOF's per-pixel systems lie in its tiles' products (None: global).
     """
 
     options: Forgetting
@@ -75,6 +81,7 @@ class ForgettingStart:
     n_history: int
     form: str
     alpha: float
+    plan: Any = None
 
 
 def start_forgetting(
@@ -117,15 +124,10 @@ def start_forgetting(
     features = np.asarray(frames[len(frames) - keep :])
     if mask is not None:
         features = features[:, mask]
-    eq = decayed_normal_equations(
-        features,
-        lag=lag,
-        n_history=n_history,
-        factor=factor,
-        neighbors=neighbors,
-        tiles=tiles,
-        chunk=chunk,
-    )
+    plan = None if neighbors is None else TilePlan(neighbors, tiles, n_history)
+    # The run's samples are the targets t with (t + 1) % stride == 0, counted from its
+    # first frame: the training's last frame (t = -1) is one.
+    eq = _sampled_equations(features, lag, n_history, factor, options.stride, 0, plan, chunk=chunk)
     alpha = options.alpha
     if alpha is None and fitted.selection_ is not None:
         alpha = float(fitted.selection_.alpha)
@@ -150,6 +152,7 @@ def start_forgetting(
         n_history,
         str(fitted.target_),
         float(alpha),
+        plan,
     )
 
 
@@ -270,11 +273,17 @@ class ForgettingRun:
         self._records: list[tuple[Any, ...]] = []
         self._ring: np.ndarray | None = None
         self._history: np.ndarray | None = None
+        self._spare: DecayedEquations | None = None  # arrays for the next period's samples
+        # A refit waiting for its frame (``delay``): (frame, worker thread or None, result).
+        self._pending: tuple[int, threading.Thread | None, dict[str, Any]] | None = None
 
     # -- refits ----------------------------------------------------------------------------
     def _compile(self) -> None:
         s = self._start
         self._filter = compile_filter(self.coef, s.neighbors, s.n_history, self._dtype)
+
+    def _install(self, result: tuple[np.ndarray, Any]) -> None:
+        self.coef, self._filter = result
 
     def _new_samples(self, f: int) -> int | None:
         """First frame of the block whose samples are new at a refit at ``f`` (or None)."""
@@ -282,25 +291,35 @@ class ForgettingRun:
         first = max(self._last - s.lag + 1, s.n_history - 1)
         return None if first > f - s.lag else first - s.n_history + 1
 
-    def _refit(self, block: np.ndarray, f: int) -> None:
-        """Add the samples of ``block`` (frames ``f - len(block) + 1 .. f``) and solve."""
+    def _refit(self, block: np.ndarray, f: int) -> tuple[np.ndarray, Any]:
+        """Add the samples of ``block`` (frames ``f - len(block) + 1 .. f``) and solve.
+
+        Returns the filter to use (and its compiled form) without using it: ``delay``
+        frames later, or at once (see :meth:`_install`). Only this method changes the
+        equations, so that a worker thread can run it while frames are stepped.
+        """
         s = self._start
         wall, cpu = time.perf_counter(), time.thread_time()
-        new = decayed_normal_equations(
+        # This block's samples continue the grid of targets t with (t + 1) % stride == 0.
+        offset = (f + 1) % s.options.stride
+        new = _sampled_equations(
             block,
-            lag=s.lag,
-            n_history=s.n_history,
-            factor=s.options.factor,
-            neighbors=s.neighbors,
-            tiles=s.tiles,
+            s.lag,
+            s.n_history,
+            s.options.factor,
+            s.options.stride,
+            offset,
+            s.plan,
+            out=self._spare,
         )
         if s.options.guard:
             # Neither filter has fitted these samples: the candidate is the refit of the
             # equations before them, so the comparison is out of sample for both.
             decay = s.options.guard_factor ** (f - self._last)
             newest = tuple(
-                filter_error(new, c, n_history=s.n_history, neighbors=s.neighbors)
-                for c in (s.coef, self.candidate)
+                _filter_errors(
+                    new, [s.coef, self.candidate], n_history=s.n_history, neighbors=s.neighbors
+                )
             )
             self._errors = (
                 decay * self._errors[0] + newest[0],
@@ -311,7 +330,9 @@ class ForgettingRun:
             self.alpha = select_alpha(
                 old, new, form=s.form, n_history=s.n_history, neighbors=s.neighbors
             )
-        self.equations = self.equations.accumulate(new, s.options.factor, f - self._last)
+        old = self.equations
+        self.equations = old.accumulate(new, s.options.factor, f - self._last)
+        self._spare = None if old is s.equations else old
         self._last = f
         failed = False
         try:
@@ -339,12 +360,12 @@ class ForgettingRun:
             )
             rows = np.broadcast_to(chosen, self._errors[0].shape)
             shape = (-1,) + (1,) * (s.coef.ndim - 1)
-            self.coef = np.where(rows.reshape(shape), self.candidate, s.coef)
+            coef = np.where(rows.reshape(shape), self.candidate, s.coef)
             adopted = float(np.mean(rows))
             errors = (float(np.sum(self._errors[0])), float(np.sum(self._errors[1])))
         else:
-            self.coef, adopted, errors = self.candidate, 1.0, (math.nan, math.nan)
-        self._compile()
+            coef, adopted, errors = self.candidate, 1.0, (math.nan, math.nan)
+        compiled = compile_filter(coef, s.neighbors, s.n_history, self._dtype)
         self._records.append(
             (
                 f,
@@ -357,6 +378,40 @@ class ForgettingRun:
                 *errors,
             )
         )
+        return coef, compiled
+
+    def _schedule(self, block: np.ndarray, f: int, *, background: bool) -> None:
+        """Refit at ``f``: in a worker thread (``background``) or now; use its filter at
+        ``f + delay`` (now if 0)."""
+        delay = self._start.options.handover_delay
+        box: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                box["result"] = self._refit(block, f)
+            except BaseException as error:  # re-raised by the thread that waits for it
+                box["error"] = error
+
+        worker = None
+        if background and delay > 0:
+            worker = threading.Thread(target=work, name="eof-refit", daemon=True)
+            worker.start()
+        else:
+            work()
+        self._pending = (f + delay, worker, box)
+        self._handover(f)
+
+    def _handover(self, f: int) -> None:
+        """Use the pending refit's filter if it is due at frame ``f`` (waiting for it)."""
+        if self._pending is None or self._pending[0] > f:
+            return
+        _, worker, box = self._pending
+        self._pending = None
+        if worker is not None:
+            worker.join()
+        if "error" in box:
+            raise box["error"]
+        self._install(box["result"])
 
     def _due(self) -> bool:
         return self.n_seen % self._start.options.period == 0
@@ -389,15 +444,24 @@ class ForgettingRun:
         last_history = m - 1 - lag
         out = np.zeros((max(0, last_history - n + 2), features.shape[1]), dtype=self._dtype)
         lo = n - 1
+
+        def advance(to: int) -> int:  # the filter in use on the histories lo .. to - 1
+            if to > lo:
+                out[lo - n + 1 : to - n + 1] = self._apply(features, lo, to)
+            return max(lo, to)
+
         for f in range(period - 1, last_history + 1, period):
-            if f > lo:
-                out[lo - n + 1 : f - n + 1] = self._apply(features, lo, f)
-                lo = f
+            if self._pending is not None:  # due at or before f: the delay is <= period
+                lo = advance(self._pending[0])
+                self._handover(f)
             first = self._new_samples(f)
             if first is not None:
-                self._refit(features[first : f + 1], f)
-        if last_history >= lo:
-            out[lo - n + 1 :] = self._apply(features, lo, last_history + 1)
+                lo = advance(f)
+                self._schedule(features[first : f + 1], f, background=False)
+        if self._pending is not None and self._pending[0] <= last_history:
+            lo = advance(self._pending[0])
+            self._handover(last_history)
+        advance(last_history + 1)
         self.n_seen = m
         return out
 
@@ -425,14 +489,20 @@ class ForgettingRun:
         history[:p] = x
         self.n_seen += 1
         f = self.n_seen - 1
+        self._handover(f)
         if self._due():
             first = self._new_samples(f)
             if first is not None:
                 rows = np.arange(first, f + 1) % ring.shape[0]
-                self._refit(ring[rows], f)
+                self._schedule(ring[rows], f, background=s.options.background)
         if self.n_seen < n:
             return None
         return np.asarray(self._filter @ history)
+
+    def wait(self) -> None:
+        """Wait for a background refit under way (its filter is still used at its frame)."""
+        if self._pending is not None and self._pending[1] is not None:
+            self._pending[1].join()
 
     def log(self) -> ForgettingLog:
         """The refits so far.
@@ -456,7 +526,7 @@ class ForgettingRun:
 
 
 def with_options(start: ForgettingStart, options: Forgetting) -> ForgettingStart:
-    """``start`` with other period or alpha (the factor needs a new fit).
+    """``start`` with other period, alpha or guard (factor and stride need a new fit).
 
     Parameters
     ----------
@@ -472,12 +542,14 @@ def with_options(start: ForgettingStart, options: Forgetting) -> ForgettingStart
     Raises
     ------
     ValueError
-        If ``options.factor`` differs from the fitted one.
+        If ``options.factor`` or ``options.stride`` differs from the fitted one.
     """
-    if options.factor != start.options.factor:
-        raise ValueError(
-            f"adapt: the forgetting factor {options.factor} differs from the fitted "
-            f"{start.options.factor}; call fit again"
-        )
+    for name in ("factor", "stride"):
+        new, fitted = getattr(options, name), getattr(start.options, name)
+        if new != fitted:
+            raise ValueError(
+                f"adapt: the forgetting {name} {new} differs from the fitted {fitted}; "
+                "call fit again"
+            )
     alpha = start.alpha if options.alpha is None else float(options.alpha)
     return replace(start, options=options, alpha=alpha)

@@ -11,14 +11,13 @@ static fit's relative ``alpha`` and target form. With the guard (the default), e
 first scores the static filter and the adaptive one (fitted before the newest period) on
 the newest period's samples, which neither has fitted (:func:`filter_error`); the
 refitted filter is used only while the adaptive filters' exponentially weighted error so
-far is below the static filter's. The new samples of a period are added in
-one pass: scaling frame ``u`` of the block by ``lam**((U - u) / 2)`` makes each
-product carry its sample's weight times a constant per history block, which is divided
-out, so the global and the local normal equations of :mod:`lqgfourier.eof.normal_equations`
-do the work (batched over the pixels for the local EOF). A refit at frame ``f`` uses the
-samples whose target is at most ``f``: the filter that predicts frame ``f + lag`` has seen
-only measured frames. The runs (refits along the frames, ``step``) are in
-:mod:`lqgfourier.eof.adaptive_run`.
+far is below the static filter's. The new samples of a period (or every ``stride``-th
+of them) are added in one pass: each row scaled by the root of its weight, their
+stacked histories give the global Gram in one product, and the local ones from one
+product per tile of pixels (:func:`lqgfourier.eof.square_tiles`), gathered per pixel. A
+refit at frame ``f`` uses the samples whose target is at most ``f``: the filter that
+predicts frame ``f + lag`` has seen only measured frames. The runs (refits along the
+frames, ``step``) are in :mod:`lqgfourier.eof.adaptive_run`.
 """
 
 from __future__ import annotations
@@ -28,13 +27,14 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from ..core.validation import check_int, check_positive, options_from
 from .eigen import ridge_spectrum
-from .normal_equations import history_normal_equations, local_normal_equations
 from .products import DEFAULT_CHUNK
-from .ridge import solve_ridge, solve_ridge_batched
+from .ridge import solve_ridge
 from .selection import DEFAULT_ALPHAS, RidgeSystems, holdout_curves, increment_form
+from .tile_systems import TilePlan, sampled_products, solve_systems
 
 __all__ = [
     "DecayedEquations",
@@ -92,11 +92,24 @@ class Forgetting:
         adaptive filter is below this fraction of the static filter's (default 0.5):
         after a change the running errors still remember the transient, the newest
         period does not. 0 disables this.
+    stride : int, optional
+        Use the samples whose target ``t`` (counted from the run's first frame) has
+        ``(t + 1) % stride == 0``, each weighing ``factor**age``: the same memory in
+        frames, ``stride`` times fewer samples (consecutive frames are nearly
+        redundant) and less work per refit (default 8; 1: every sample).
+    background : bool, optional
+        In :meth:`~lqgfourier.EOF.step`, compute each refit in a worker thread while
+        the next frames are stepped (default False).
+    delay : int or None, optional
+        The refit after frame ``f`` predicts from the history ending at ``f + delay``
+        on, in ``predict`` and ``step`` alike (a background refit not done by then is
+        waited for); in [0, period]. None (default): 0, or ``period`` in background.
 
     Raises
     ------
     ValueError
-        For a factor outside (0, 1], a period below 1 or a negative alpha.
+        For a factor outside (0, 1], a period or stride below 1, a negative alpha, a
+        guard option out of range or a delay outside [0, period].
 
     Examples
     --------
@@ -113,6 +126,9 @@ class Forgetting:
     guard_memory: float | None = None
     guard_margin: float = 0.05
     guard_fast: float = 0.5
+    stride: int = 8
+    background: bool = False
+    delay: int | None = None
 
     def __post_init__(self) -> None:
         factor = check_positive(self.factor, "factor")
@@ -139,6 +155,23 @@ class Forgetting:
         if fast >= 1:
             raise ValueError(f"guard_fast must lie in [0, 1), got {fast}; e.g. 0.5")
         object.__setattr__(self, "guard_fast", fast)
+        object.__setattr__(self, "stride", check_int(self.stride, "stride", minimum=1))
+        if self.background not in (True, False):
+            raise ValueError(f"background must be True or False, got {self.background!r}")
+        if self.delay is not None:
+            delay = check_int(self.delay, "delay", minimum=0)
+            if delay > self.period:
+                raise ValueError(
+                    f"delay must lie in [0, period={self.period}], got {delay}; e.g. None"
+                )
+            object.__setattr__(self, "delay", delay)
+
+    @property
+    def handover_delay(self) -> int:
+        """Frames from a refit to the use of its filter (``delay``, resolved)."""
+        if self.delay is not None:
+            return self.delay
+        return self.period if self.background else 0
 
     @property
     def guard_factor(self) -> float:
@@ -243,14 +276,24 @@ class DecayedEquations:
             Holding ``new``'s arrays.
         """
         scale = factor**frames
-        # One pass and no new (p, K, K) array: the local Grams are large.
         for mine, theirs in (
             (self.gram, new.gram),
             (self.cross, new.cross),
             (self.energy, new.energy),
             (self.target_energy, new.target_energy),
         ):
-            theirs += scale * mine
+            if theirs is new.target_energy and np.shares_memory(theirs, new.energy):
+                continue  # a view of ``energy`` (local systems): added with it
+            if (
+                theirs.flags.c_contiguous
+                and mine.flags.c_contiguous
+                and mine.dtype == theirs.dtype
+            ):
+                # In place, one pass and no temporary: the local Grams are large.
+                axpy = scipy.linalg.blas.get_blas_funcs("axpy", (theirs,))
+                axpy(mine.reshape(-1), theirs.reshape(-1), a=scale)
+            else:
+                theirs += scale * mine
         return replace(new, weight=new.weight + scale * self.weight)
 
     def __add__(self, other: DecayedEquations) -> DecayedEquations:
@@ -263,11 +306,6 @@ class DecayedEquations:
         )
 
 
-def _history_scale(factor: float, n_history: int, per_frame: int) -> np.ndarray:
-    """``factor**(j / 2)`` for each feature of history block ``j``."""
-    return np.repeat(factor ** (np.arange(n_history) / 2.0), per_frame)
-
-
 def decayed_normal_equations(
     frames: Any,
     *,
@@ -277,11 +315,15 @@ def decayed_normal_equations(
     neighbors: np.ndarray | None = None,
     tiles: np.ndarray | None = None,
     chunk: int = DEFAULT_CHUNK,
+    stride: int = 1,
+    offset: int = 0,
 ) -> DecayedEquations:
     r"""Normal equations whose sample ``s`` weighs ``factor**(s_max - s)``.
 
     Samples as in :func:`lqgfourier.eof.history_normal_equations` (history ending at
-    ``s``, target ``s + lag``); ``s_max = n_frames - 1 - lag`` is the newest.
+    ``s``, target ``s + lag``); ``s_max = n_frames - 1 - lag`` is the newest. With
+    ``stride``, only the samples ``s = s_max - offset - k stride`` (``k >= 0``), with
+    the same weights.
 
     Parameters
     ----------
@@ -296,7 +338,11 @@ def decayed_normal_equations(
     tiles : ndarray of int, shape (p,), optional
         Tiles of the local products (:func:`lqgfourier.eof.square_tiles`).
     chunk : int, optional
-        Frames per chunk.
+        Samples per chunk (at most, fewer if wide).
+    stride : int, optional
+        Every ``stride``-th sample only (default 1: all).
+    offset : int, optional
+        Samples between the newest one and the newest used, in [0, stride).
 
     Returns
     -------
@@ -314,35 +360,40 @@ def decayed_normal_equations(
     >>> bool(np.allclose(eq.gram[0], (x[:29].T * w) @ x[:29]))
     True
     """
-    x = np.asarray(frames)
-    n_frames = x.shape[0]
-    # Scaling frame u by factor**((U - u) / 2) weighs sample s by factor**(s_max - s)
-    # times factor**(lag + (i + j) / 2) on Gram block (i, j), factor**((lag + j) / 2) on
-    # cross block j: constants per block, divided out below.
-    scale = factor ** ((n_frames - 1 - np.arange(n_frames)) / 2.0)
-    scaled = x * scale.reshape(-1, *([1] * (x.ndim - 1)))
-    n_samples = n_frames - lag - n_history + 1
-    weight = float(n_samples) if factor == 1 else (1 - factor**n_samples) / (1 - factor)
-    if neighbors is None:
-        ne = history_normal_equations(scaled, lag=lag, n_history=n_history, chunk=chunk)
-        gram, cross = ne.gram[None], ne.cross[None]
-        energy = np.array([ne.target_energy], dtype=float)
-        # The targets are frames lag + n - 1 on, each scaled by its sample's weight.
-        targets = scaled[lag + n_history - 1 :]
-        target_energy = np.sum(np.abs(targets) ** 2, axis=0)[None]
-        per_frame = x.shape[1]
-    else:
-        le = local_normal_equations(
-            scaled, neighbors, lag=lag, n_history=n_history, tiles=tiles, chunk=chunk
-        )
-        gram, cross = le.gram, le.cross[:, None, :]
-        energy = np.asarray(le.target_energy, dtype=float)
-        target_energy = energy[:, None]
-        per_frame = neighbors.shape[1]
-    d = _history_scale(factor, n_history, per_frame)
-    gram /= factor**lag * np.outer(d, d)  # in place: the arrays are this call's own
-    cross = cross / (factor ** (lag / 2.0) * d)
-    return DecayedEquations(gram, cross, energy, weight, target_energy)
+    stride = check_int(stride, "stride", minimum=1)
+    if not 0 <= offset < stride:
+        raise ValueError(f"offset must lie in [0, stride={stride}), got {offset}")
+    plan = None if neighbors is None else TilePlan(neighbors, tiles, n_history)
+    return _sampled_equations(
+        np.asarray(frames), lag, n_history, factor, stride, offset, plan, chunk=chunk
+    )
+
+
+def _sampled_equations(
+    x: np.ndarray,
+    lag: int,
+    n_history: int,
+    factor: float,
+    stride: int,
+    offset: int,
+    plan: TilePlan | None,
+    out: DecayedEquations | None = None,
+    chunk: int = DEFAULT_CHUNK,
+) -> DecayedEquations:
+    """:func:`decayed_normal_equations` with a plan made once (``out``: arrays to reuse)."""
+    arrays = None if out is None else (out.gram, out.cross)
+    options: dict[str, Any] = {
+        "lag": lag,
+        "n_history": n_history,
+        "factor": factor,
+        "stride": stride,
+    }
+    gram, cross, energy, weight = sampled_products(
+        x, **options, offset=offset, plan=plan, chunk=chunk, out=arrays
+    )
+    if plan is None:
+        return DecayedEquations(gram, cross, energy.sum(keepdims=True), weight, energy[None])
+    return DecayedEquations(gram, cross, energy, weight, energy[:, None])
 
 
 def _systems(eq: DecayedEquations, neighbors: np.ndarray | None, n_history: int) -> RidgeSystems:
@@ -412,8 +463,8 @@ def solve_decayed(
             p = coef.shape[0]
             coef[np.arange(p), np.arange(p)] += 1.0
         return coef
-    many, _ = solve_ridge_batched(
-        systems.gram, systems.cross[:, 0], alpha=alpha, alpha_scale="relative", valid=systems.valid
+    many = solve_systems(
+        systems.gram, systems.cross[:, 0], alpha=alpha, valid=np.asarray(systems.valid)
     )
     coef = many.reshape(many.shape[0], n_history, -1)
     if form == "increment":
@@ -513,20 +564,35 @@ def filter_error(
     >>> bool(np.allclose(err, np.sum(np.diff(x, axis=0) ** 2, axis=0)))
     True
     """
+    return _filter_errors(eq, [coef], n_history=n_history, neighbors=neighbors)[0]
+
+
+def _filter_errors(
+    eq: DecayedEquations,
+    coefs: list[np.ndarray],
+    *,
+    n_history: int,
+    neighbors: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`filter_error` of several filters, ``(len(coefs), p)``, reading the Grams once."""
     systems = increment_form(_systems(eq, neighbors, n_history))
-    w = np.array(coef, dtype=np.result_type(coef, systems.gram), copy=True)
+    dtype = np.result_type(*coefs, systems.gram)
+    w = np.stack([np.array(c, dtype=dtype, copy=True) for c in coefs])
+    n_coefs = w.shape[0]
     if neighbors is None:
-        p = w.shape[0]
-        w[np.arange(p), np.arange(p)] -= 1.0
-        w = w[None]
+        p = w.shape[1]
+        w[:, np.arange(p), np.arange(p)] -= 1.0
+        w = w.reshape(1, n_coefs * p, -1)
     else:
-        w[:, 0, neighbors.shape[1] // 2] -= 1.0
-        w = w.reshape(w.shape[0], 1, -1)
+        w[:, :, 0, neighbors.shape[1] // 2] -= 1.0
+        w = w.reshape(n_coefs, w.shape[1], -1).transpose(1, 0, 2)  # (S, filters, K)
     # The increments' energy per target: E_q - 2 Re B[q, self] + G[self, self].
     s_idx = np.arange(eq.gram.shape[0])[:, None]
     self_index = systems.self_index
     own = np.take_along_axis(eq.cross, self_index[:, :, None], axis=2)[:, :, 0].real
     energy = eq.target_energy - 2 * own + eq.gram[s_idx, self_index, self_index].real
-    fitted = np.einsum("smk,skl,sml->sm", w, systems.gram, w.conj(), optimize=True).real
-    mixed = np.einsum("smk,smk->sm", w, systems.cross.conj()).real
-    return np.asarray((energy - 2 * mixed + fitted).reshape(-1), dtype=float)
+    fitted = np.sum((w @ systems.gram) * w.conj(), axis=2).real
+    tiles = (1, n_coefs, 1) if neighbors is None else (1, 1, 1)  # global: rows per filter
+    mixed = np.sum(w * np.tile(systems.cross, tiles).conj(), axis=2).real
+    total = np.tile(energy, tiles[:2]) - 2 * mixed + fitted  # (1, filters p) or (p, filters)
+    return np.asarray(total.reshape(n_coefs, -1) if neighbors is None else total.T, dtype=float)
