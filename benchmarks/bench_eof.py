@@ -25,7 +25,9 @@ Parts:
 - ``prediction``: lag 2, inner 7 m: local EOF (20 000 training frames) and global EOF
   (60 000) against the quasi-integrator on ``single-14``, ``single-7`` and ``maunakea``,
   each with a hindsight scan of alpha on the test set (the chosen alpha's residual over
-  the scan's best); Keck tip/tilt (``OpenLoop_n0088.npy``, the telemetry battle's EOF).
+  the scan's best; with an alpha per edge ring, the default's own replay over the scan's
+  best); Keck tip/tilt (``OpenLoop_n0088.npy``, the telemetry battle's EOF).
+- ``prediction-global``: the same without the local cases.
 - ``training``: residual versus training frames for global and local EOF on
   ``single-14`` (:func:`lqgfourier.eof_training_curve`), written as a Markdown table and a
   PNG plot in ``benchmarks/results/``.
@@ -43,6 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -370,6 +373,10 @@ def _scan_summary(values: dict[float, float], chosen: float) -> tuple[float, flo
 def _case_record(result, fit_s: float, sel, scan: dict[float, float]) -> dict:
     """One prediction case: the replay at the chosen alpha beside its hindsight scan."""
     excess, best, failed = _scan_summary(scan, sel.alpha)
+    if sel.group_alphas is not None:
+        # An alpha per edge ring is no point of the single-alpha scan: its own replay is
+        # compared with the scan's best.
+        excess = result["eof"].mean_nm / min(v for v in scan.values() if np.isfinite(v))
     return {
         "eof_nm": result["eof"].mean_nm,
         "eof_std": result["eof"].std_nm,
@@ -380,6 +387,7 @@ def _case_record(result, fit_s: float, sel, scan: dict[float, float]) -> dict:
         "excess": excess,
         "best_alpha": best,
         "chosen_alpha": sel.alpha,
+        "group_alphas": None if sel.group_alphas is None else sel.group_alphas.tolist(),
         "scan_size": len(scan),
         "scan_failed": failed,
     }
@@ -480,7 +488,28 @@ def _report_case(name: str, case: dict) -> None:
     )
 
 
-def _prediction(quick: bool) -> list[BenchResult]:
+def _local_rows(profile: str, n_local: int, target: float, quick: bool) -> list[BenchResult]:
+    loc = _local_case(profile, n_local, quick)
+    _report_case(f"{profile} local", loc)
+    rows: list[BenchResult] = []
+    rows.append(
+        BenchResult(
+            f"{profile}: local EOF (r=2) / integrator",
+            loc["ratio"],
+            "x",
+            f"<= {target}x",
+            loc["ratio"] <= target if not quick else None,
+            f"EOF {loc['eof_nm']:.3g} +/- {loc['eof_std']:.2g} nm vs integrator "
+            f"{loc['integrator_nm']:.3g} nm; {n_local} training frames, "
+            f"{N_TEST} test, lag 2, inner 7 m, seed {SEED}; fit {loc['fit_s']:.1f} s; "
+            f"{loc['selection']}",
+        )
+    )
+    rows.append(_scan_row(f"{profile}: local EOF", loc, quick))
+    return rows
+
+
+def _prediction(quick: bool, *, local: bool = True) -> list[BenchResult]:
     results = []
     targets = {"single-14": 0.03, "single-7": 0.10, "maunakea": 0.10}
     n_local = 2_000 if quick else 20_000
@@ -489,23 +518,9 @@ def _prediction(quick: bool) -> list[BenchResult]:
         # The longest run first, so that the shorter request is served from its cache.
         glob = _global_case(profile, n_global, quick)
         _report_case(f"{profile} global", glob)
-        loc = _local_case(profile, n_local, quick)
-        _report_case(f"{profile} local", loc)
         integ, eof_study = STUDY[profile]
-        results.append(
-            BenchResult(
-                f"{profile}: local EOF (r=2) / integrator",
-                loc["ratio"],
-                "x",
-                f"<= {target}x",
-                loc["ratio"] <= target if not quick else None,
-                f"EOF {loc['eof_nm']:.3g} +/- {loc['eof_std']:.2g} nm vs integrator "
-                f"{loc['integrator_nm']:.3g} nm; {n_local} training frames, "
-                f"{N_TEST} test, lag 2, inner 7 m, seed {SEED}; fit {loc['fit_s']:.1f} s; "
-                f"{loc['selection']}",
-            )
-        )
-        results.append(_scan_row(f"{profile}: local EOF", loc, quick))
+        if local:
+            results += _local_rows(profile, n_local, target, quick)
         results.append(
             BenchResult(
                 f"{profile}: global EOF / integrator",
@@ -597,6 +612,8 @@ PARTS = {
     "speed": _speed,
     "alternatives": _alternatives,
     "prediction": _prediction,
+    # The global cases only (the local EOF's fit did not change with the edge rings).
+    "prediction-global": partial(_prediction, local=False),
     "training": _training,
 }
 

@@ -284,7 +284,8 @@ def test_auto_rank_is_the_smallest_within_tolerance_of_the_dense_filter():
     eof = lf.EOF(lag=2).fit(screens[:1000])
     sel = eof.selection_
     assert sel.ranks is not None and sel.rank_curve.shape == sel.ranks.shape
-    dense = np.nanmin(sel.curves[sel.target])
+    # The dense filter's criterion: each edge ring at its own best alpha (alpha_groups).
+    dense = float(np.nanmin(sel.group_curves[sel.target], axis=0).sum())
     ok = sel.ranks[sel.rank_curve <= dense * (1 + lf.eof.RANK_TOLERANCE) ** 2]
     near = sel.rank_curve[-1] <= dense * (1 + lf.eof.records.RANK_LIMIT) ** 2
     assert eof.rank_ == (ok[0] if ok.size else sel.ranks[-1] if near else None)
@@ -292,7 +293,7 @@ def test_auto_rank_is_the_smallest_within_tolerance_of_the_dense_filter():
 
 
 def test_auto_rank_without_a_rank_within_tolerance_takes_the_cap_within_the_limit():
-    from lqgfourier.eof.fitting import _smallest_rank
+    from lqgfourier.eof.choice import _smallest_rank
 
     ranks = np.array([64, 128, 256])  # the grid ends at RANK_MAX
     # None within 0.5 %; 256 within the 2 % limit: it is taken.

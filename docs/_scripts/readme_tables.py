@@ -175,6 +175,12 @@ def _choices(data: Mapping[str, Any], predictor: str = "eof") -> str:
             if c["alpha_relative"] is None
             else f"alpha {c['alpha_relative']:.3g} of the mean eigenvalue"
         )
+        if c.get("group_alphas"):
+            a = c["group_alphas"]
+            alpha = (
+                f"alpha per edge ring {a[0]:.2g} (outer) to {a[-1]:.2g} (interior) of the "
+                "mean eigenvalue"
+            )
         # Battle files written before the criterion was recorded used the hold-out.
         how = "by GCV" if c.get("criterion") == "gcv" else "by the hold-out of the last fifth"
         parts.append(f"{atmosphere} {alpha}, {c['target']} target, {rank} ({how})")

@@ -14,7 +14,8 @@ from .forgetting import (
     select_alpha,
     solve_decayed,
 )
-from .geometry import neighbor_indices, square_tiles
+from .geometry import EDGE_RINGS, edge_rings, neighbor_indices, square_tiles
+from .low_rank import output_basis, reduced_rank_curve
 from .normal_equations import (
     HoldoutSplit,
     LocalNormalEquations,
@@ -34,8 +35,6 @@ from .selection import (
     gcv_curves,
     holdout_curves,
     increment_form,
-    output_basis,
-    reduced_rank_curve,
     ridge_systems,
     spectral_coef,
 )
@@ -43,6 +42,7 @@ from .stepping import HistoryStep, grid_filter
 
 __all__ = [
     "DEFAULT_ALPHAS",
+    "EDGE_RINGS",
     "RANK_TOLERANCE",
     "CvxpyRidge",
     "DecayedEquations",
@@ -59,6 +59,7 @@ __all__ = [
     "RidgeSpectrum",
     "RidgeSystems",
     "decayed_normal_equations",
+    "edge_rings",
     "fit_cvxpy",
     "fit_global_ridge",
     "fit_local_ridge",

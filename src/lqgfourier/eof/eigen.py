@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -209,39 +208,6 @@ def sample_spectrum(samples: np.ndarray) -> RidgeSpectrum:
     vec = np.ascontiguousarray(_h(vh[order]))[None]
     scale = np.array([np.sum(np.abs(samples) ** 2) / samples.shape[1]])
     return RidgeSpectrum(lam, vec, scale, np.zeros(1))
-
-
-# A global Gram above this size is decomposed partially first (its leading pairs).
-_PARTIAL_ABOVE = 1536
-_PARTIAL_START = 1024
-
-
-def _adaptive_spectrum(
-    gram: np.ndarray, valid: np.ndarray | None, score: Any, *, keep_gram: bool = False
-) -> tuple[RidgeSpectrum, list[np.ndarray]]:
-    """The fit Gram's spectrum and the curves it scores: partial while it suffices.
-
-    A partial spectrum scores only ``alpha`` well above what it leaves of the Gram. While
-    the best score sits at the smallest ``alpha`` it could score, the number of pairs
-    doubles; past half the features the complete decomposition is used.
-    """
-    k_dim = gram.shape[1]
-    if gram.shape[0] == 1 and k_dim > _PARTIAL_ABOVE:
-        n_vectors = _PARTIAL_START
-        while 2 * n_vectors <= k_dim:
-            spectrum = partial_spectrum(gram, n_vectors)
-            scores = score(spectrum)
-            full = np.stack([c[0] for c in scores])
-            if not np.isnan(full).any():
-                return spectrum, scores
-            best = np.unravel_index(np.nanargmin(full), full.shape)[1]
-            first = int(np.flatnonzero(~np.isnan(full).all(axis=0))[0])
-            if best > first:
-                return spectrum, scores
-            n_vectors *= 2
-    # Unless kept, the fit Gram is needed no more once its increment rows are taken.
-    spectrum = ridge_spectrum(gram, valid=valid, overwrite=not keep_gram)
-    return spectrum, score(spectrum)
 
 
 # -- what follows from a complete spectrum without the Gram (the fit's GCV path) ---------

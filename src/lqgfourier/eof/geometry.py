@@ -1,4 +1,4 @@
-"""Local EOF geometry: each pixel's neighbourhood inside the pupil."""
+"""EOF geometry: each pixel's neighbourhood inside the pupil, and its depth in it."""
 
 from __future__ import annotations
 
@@ -6,7 +6,14 @@ import numpy as np
 
 from ..core.validation import check_int
 
-__all__ = ["neighbor_indices", "square_tiles"]
+__all__ = ["EDGE_RINGS", "edge_rings", "neighbor_indices", "square_tiles"]
+
+
+EDGE_RINGS = 9
+
+
+"""Rings of :func:`edge_rings` by default: depths (0, 1], (1, 2], ..., (7, 8] pixels and
+the rest of the pupil."""
 
 
 def neighbor_indices(mask: np.ndarray, radius: int) -> np.ndarray:
@@ -87,3 +94,43 @@ def square_tiles(mask: np.ndarray, radius: int) -> np.ndarray:
             best = (cost, labels)
     assert best is not None
     return best[1]
+
+
+def edge_rings(mask: np.ndarray, n_rings: int = EDGE_RINGS) -> np.ndarray:
+    """The ring of every mask pixel by its distance to the pupil's edge.
+
+    Ring ``i`` (0-based) holds the pixels whose Euclidean distance to the nearest pixel
+    outside the mask (the grid's surround counts as outside) lies in ``(i, i + 1]``
+    pixels; the last ring, ``n_rings - 1``, holds every deeper pixel too. Turbulence
+    that enters the pupil is unseen near the edge, so those targets want a stronger
+    regularisation than the interior (``lf.EOF(alpha_groups="edge")``).
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (n, n)
+        The pupil; features are its set pixels in C order.
+    n_rings : int, optional
+        Number of rings, at least 1 (default :data:`EDGE_RINGS`).
+
+    Returns
+    -------
+    ndarray of int, shape (n_pixels,)
+        Ring of every mask pixel, in ``0 .. n_rings - 1``; empty rings are left out of
+        the numbering (the labels are consecutive).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof import edge_rings
+    >>> edge_rings(np.ones((5, 5), bool), 3).reshape(5, 5)[2].tolist()
+    [0, 1, 2, 1, 0]
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f"mask must be 2-D (n, n), got shape {mask.shape}")
+    n_rings = check_int(n_rings, "n_rings", minimum=1)
+    depth = distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1][mask]
+    rings = np.minimum(np.ceil(depth).astype(np.int64), n_rings) - 1
+    return np.unique(rings, return_inverse=True)[1].astype(np.int64)

@@ -47,6 +47,9 @@ class NormalEquations:
     target_energy : float
         ``sum_t ||x(t + lag)||^2``, the targets' energy (for the residuals of
         :mod:`lqgfourier.eof.selection`).
+    target_energies : ndarray, shape (p,), or None
+        The same per target, ``sum_t |x_i(t + lag)|^2`` (for criteria per group of
+        targets).
     """
 
     gram: np.ndarray
@@ -55,6 +58,7 @@ class NormalEquations:
     lag: int
     n_history: int
     target_energy: float = float("nan")
+    target_energies: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -336,11 +340,13 @@ def _assemble_history(
         edges = _edge_frames(reader, d, t0 + lag, t1 + lag, **window)
         if edges is not None:
             block -= edges[0].T @ _conj(edges[1])
-    energy = float(np.trace(products[index[0]]).real)
+    energies = np.diagonal(products[index[0]]).real.astype(float)
     edges = _edge_frames(reader, 0, t0 + lag, hi, **window)
     if edges is not None:
-        energy -= float(np.sum(np.abs(edges[0]) ** 2))
-    return NormalEquations(gram, cross, t1 - t0 + 1, lag, n_history, energy)
+        energies = energies - np.sum(np.abs(edges[0]) ** 2, axis=0)
+    return NormalEquations(
+        gram, cross, t1 - t0 + 1, lag, n_history, float(energies.sum()), energies
+    )
 
 
 def local_normal_equations(

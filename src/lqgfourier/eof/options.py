@@ -24,6 +24,7 @@ def checked_options(
     holdout: float,
     alphas: Any,
     rank: Any,
+    alpha_groups: Any,
     local_radius: int | None,
     solver: str,
     l1: float,
@@ -39,6 +40,8 @@ def checked_options(
     ----------
     lag, n_history, alpha, alpha_scale, target, criterion, holdout, alphas, rank
         As for :class:`lqgfourier.EOF` (``lag`` already checked).
+    alpha_groups
+        As for :class:`lqgfourier.EOF`.
     local_radius, solver, l1, max_gain, dtype, chunk, progress, adapt
         As for :class:`lqgfourier.EOF`.
 
@@ -75,6 +78,7 @@ def checked_options(
         ("target", target, ("auto", "absolute", "increment")),
         ("criterion", criterion, ("auto", "holdout", "gcv")),
         ("solver", solver, ("cholesky", "cvxpy")),
+        ("alpha_groups", alpha_groups, ("edge", None)),
     ):
         if value not in allowed:
             raise ValueError(

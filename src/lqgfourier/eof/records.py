@@ -65,6 +65,14 @@ class RidgeSelection:
         Samples the criterion was fitted and scored on (the same for GCV).
     split : int or None
         First frame of the validation block (hold-out).
+    groups : ndarray of int, shape (m,), or None
+        With an alpha per group of targets (``alpha_groups="edge"``): each target's
+        group; None: one alpha for all.
+    group_alphas : ndarray, shape (G,), or None
+        Chosen relative regularisation of each group (``alpha`` is then the best single
+        one, for comparison).
+    group_curves : dict of str to ndarray, shape (A, G), or None
+        For each target form, each group's share of ``curves`` (the columns sum to it).
     """
 
     criterion: str
@@ -81,21 +89,41 @@ class RidgeSelection:
     n_fit: int = 0
     n_validation: int = 0
     split: int | None = None
+    groups: np.ndarray | None = None
+    group_alphas: np.ndarray | None = None
+    group_curves: dict[str, np.ndarray] | None = None
 
     @property
     def score(self) -> float:
         """The criterion of the chosen filter (unit squared per target and sample)."""
         if self.rank is not None and self.ranks is not None and self.rank_curve is not None:
             return float(self.rank_curve[list(self.ranks).index(self.rank)])
-        curve = self.curves[self.target]
-        return float(np.interp(np.log(self.alpha), np.log(self.alphas), curve))
+        return self.dense_score
+
+    @property
+    def dense_score(self) -> float:
+        """The criterion of the dense filter at the chosen ``alpha`` (or group alphas)."""
+        log_alphas = np.log(self.alphas)
+        if self.group_curves is not None and self.group_alphas is not None:
+            columns = self.group_curves[self.target].T
+            return float(
+                sum(
+                    np.interp(np.log(a), log_alphas, c)
+                    for a, c in zip(self.group_alphas, columns, strict=True)
+                )
+            )
+        return float(np.interp(np.log(self.alpha), log_alphas, self.curves[self.target]))
 
     def summary(self) -> str:
         """One line: criterion, alpha, form, rank, history, gain over the integrator."""
         rank = "dense" if self.rank is None else f"rank {self.rank}"
         ratio = float(np.sqrt(self.score / self.baseline)) if self.baseline > 0 else np.nan
+        alpha = f"alpha {self.alpha:.3g} (relative)"
+        if self.group_alphas is not None:
+            alpha = "alpha per group " + "/".join(f"{a:.2g}" for a in self.group_alphas)
+            alpha += " (relative)"
         return (
-            f"{self.criterion}: alpha {self.alpha:.3g} (relative), {self.target} target, "
+            f"{self.criterion}: {alpha}, {self.target} target, "
             f"{rank}, n_history {self.n_history}; {ratio:.3f}x the quasi-integrator's RMS "
             "on the criterion"
         )
@@ -110,8 +138,9 @@ class RidgeFit:
     coef : ndarray, shape (S, m, K)
         The filter from the history to the absolute target ``x(t + lag)`` (the increment
         form's identity included): one system of ``p`` targets (global) or one per pixel.
-    alpha : ndarray, shape (S,)
-        Absolute regularisation of each system.
+    alpha : ndarray, shape (S,) or (m,)
+        Absolute regularisation of each system (of each target, with an alpha per group
+        of targets).
     target : {"absolute", "increment"}
         Form the filter was fitted in.
     n_history : int

@@ -35,8 +35,6 @@ __all__ = [
     "gcv_curves",
     "holdout_curves",
     "increment_form",
-    "output_basis",
-    "reduced_rank_curve",
     "ridge_systems",
     "spectral_coef",
 ]
@@ -80,6 +78,8 @@ class RidgeSystems:
         Features that exist (local EOF); None: all.
     form : {"absolute", "increment"}
         The target: ``x(t + lag)``, or ``x(t + lag) - x(t)``.
+    target_energy : ndarray, shape (S, m), or None
+        ``energy`` per target (None: not known).
     """
 
     gram: np.ndarray
@@ -89,6 +89,7 @@ class RidgeSystems:
     self_index: np.ndarray
     valid: np.ndarray | None = None
     form: TargetForm = "absolute"
+    target_energy: np.ndarray | None = None
 
     @property
     def n_targets(self) -> int:
@@ -120,22 +121,26 @@ def ridge_systems(ne: Any) -> RidgeSystems:
     """
     if getattr(ne, "neighbors", None) is None:
         p = ne.cross.shape[0]
+        per_target = getattr(ne, "target_energies", None)
         return RidgeSystems(
             gram=ne.gram[None],
             cross=ne.cross[None],
             energy=np.array([ne.target_energy], dtype=float),
             n_samples=ne.n_samples,
             self_index=np.arange(p)[None],
+            target_energy=None if per_target is None else np.asarray(per_target, float)[None],
         )
     a = ne.neighbors.shape[1]
     centre = a // 2  # the pixel itself, in the newest history frame (block 0)
+    energy = np.asarray(ne.target_energy, dtype=float)
     return RidgeSystems(
         gram=ne.gram,
         cross=ne.cross[:, None, :],
-        energy=np.asarray(ne.target_energy, dtype=float),
+        energy=energy,
         n_samples=ne.n_samples,
         self_index=np.full((ne.gram.shape[0], 1), centre),
         valid=ne.valid,
+        target_energy=energy[:, None],
     )
 
 
@@ -176,8 +181,15 @@ def increment_form(systems: RidgeSystems) -> RidgeSystems:
     rows = systems.gram[s_idx, systems.self_index]  # (S, m, K)
     own = np.take_along_axis(systems.cross, systems.self_index[:, :, None], axis=2)[:, :, 0]
     diag = systems.gram[s_idx, systems.self_index, systems.self_index]
-    energy = systems.energy - 2 * own.real.sum(axis=1) + diag.real.sum(axis=1)
-    return replace(systems, cross=systems.cross - rows, energy=energy, form="increment")
+    shift = diag.real - 2 * own.real  # (S, m): what each target's energy changes by
+    per_target = None if systems.target_energy is None else systems.target_energy + shift
+    return replace(
+        systems,
+        cross=systems.cross - rows,
+        energy=systems.energy + shift.sum(axis=1),
+        form="increment",
+        target_energy=per_target,
+    )
 
 
 def _weights(lam: np.ndarray, alphas: np.ndarray) -> np.ndarray:
@@ -271,6 +283,7 @@ def holdout_curves(
     *,
     ranks: Sequence[int] | np.ndarray | None = None,
     margin: float = 100.0,
+    groups: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     r"""Validation error of the filters fitted on ``fits``, for every relative ``alpha``.
 
@@ -306,18 +319,24 @@ def holdout_curves(
     margin : float, optional
         With a partial spectrum, ``alpha`` below ``margin * spectrum.residual`` is not
         scored (NaN): the curves there would be off by more than ``1 / margin``.
+    groups : ndarray of int, shape (m,), optional
+        A group ``0 .. G - 1`` for each target: the error of each group separately, so
+        that each group's targets can take their own ``alpha`` (a row of the filter is
+        the regression of its own target, the spectrum is shared). Needs a complete
+        spectrum, no ``ranks`` and the validations' ``target_energy``.
 
     Returns
     -------
-    list of ndarray, shape (S, len(alphas)) or (S, len(alphas), len(ranks) + 1)
+    list of ndarray, shape (S, A), (S, A, len(ranks) + 1) or (S, A, G)
         For each pair, the squared validation error per validation sample, summed over
-        each system's targets; with ``ranks``, one column per rank and the last for the
-        full filter.
+        each system's targets, for each of the ``A`` alphas; with ``ranks``, one column
+        per rank and the last for the full filter; with ``groups``, one column per group.
 
     Raises
     ------
     ValueError
-        If a pair is in different forms.
+        If a pair is in different forms, or ``groups`` is given with ``ranks``, a partial
+        spectrum or validations without ``target_energy``.
 
     Examples
     --------
@@ -333,6 +352,7 @@ def holdout_curves(
     for fit, validation in zip(fits, validations, strict=True):
         if fit.form != validation.form:
             raise ValueError(f"fit is in the {fit.form} form, validation in the {validation.form}")
+    member = _group_matrix(groups, fits[0].cross.shape[1], spectrum, ranks, validations)
     alpha_abs = _absolute_alphas(spectrum, alphas)
     lam, vec = spectrum.eigenvalues, spectrum.eigenvectors
     n_sys, n_dir = lam.shape
@@ -341,8 +361,11 @@ def holdout_curves(
     gram_v = validations[0].gram
     gv_u = gram_v @ vec  # (S, K, L)
     c_fit = [f.cross @ vec for f in fits]  # (S, m, L) each
+    # <c_k, (B_v U)_k> summed over the targets of each group: (S, G, L).
     dots = [
-        np.einsum("smk,smk->sk", c, (v.cross @ vec).conj()).real
+        np.einsum("smk,smk->sk", c, (v.cross @ vec).conj()).real[:, None]
+        if member is None
+        else member @ (c * (v.cross @ vec).conj()).real
         for c, v in zip(c_fit, validations, strict=True)
     ]
     # The directions a partial spectrum leaves out: R = B - C U^H, weight 1 / alpha.
@@ -361,7 +384,9 @@ def holdout_curves(
             del r, r_gv
     # t_k = sum_{l > k} A_kl w_l + A_kk w_k / 2, so that the quadratic form over any
     # trailing set of components (the leading eigenvalues) is 2 sum_k w_k t_k.
-    t = [np.empty((n_sys, n_dir, w.shape[1])) for _ in fits]
+    # Per group, the targets' C: the quadratic form pairs C^H C over a group's targets.
+    members = [slice(None)] if member is None else [m > 0 for m in member]
+    t = [[np.empty((n_sys, n_dir, w.shape[1])) for _ in members] for _ in fits]
     uh = _h(vec)
     cols = np.arange(n_dir)[None, :]
     for r0 in range(0, n_dir, _ROW_BLOCK):
@@ -369,17 +394,30 @@ def holdout_curves(
         mv_rows = uh[:, r0:r1] @ gv_u  # (S, R, L): rows of U^H G_v U
         half = np.where(cols > np.arange(r0, r1)[:, None], 1.0, 0.0)
         half[np.arange(r1 - r0), np.arange(r0, r1)] = 0.5
-        for c, out in zip(c_fit, t, strict=True):
-            a_rows = (mv_rows * (_h(c[:, :, r0:r1]) @ c).conj()).real  # with rows of C^H C
-            a_rows *= half[None]
-            out[:, r0:r1] = a_rows @ wt
+        for c, outs in zip(c_fit, t, strict=True):
+            for rows, out in zip(members, outs, strict=True):
+                cg = c[:, rows]
+                a_rows = (mv_rows * (_h(cg[:, :, r0:r1]) @ cg).conj()).real  # rows of C^H C
+                a_rows *= half[None]
+                out[:, r0:r1] = a_rows @ wt
     del gv_u
     inv = 1.0 / alpha_abs  # (S, A)
     residual = np.zeros(n_sys) if spectrum.residual is None else spectrum.residual
     unscored = alpha_abs < margin * residual[:, None]
     curves = []
-    for i, (validation, d, tk) in enumerate(zip(validations, dots, t, strict=True)):
-        terms = 2 * np.einsum("sak,ska->sak", w, tk) - 2 * w * d[:, None, :]
+    for i, (validation, d, tks) in enumerate(zip(validations, dots, t, strict=True)):
+        if member is not None:
+            assert validation.target_energy is not None
+            energy = validation.target_energy @ member.T  # (S, G)
+            per_group = [
+                energy[:, g, None]
+                + (2 * np.einsum("sak,ska->sak", w, tk) - 2 * w * d[:, g, None, :]).sum(-1)
+                for g, tk in enumerate(tks)
+            ]
+            grouped = np.stack(per_group, axis=-1) / float(validation.n_samples)
+            curves.append(np.maximum(grouped, 0.0))
+            continue
+        terms = 2 * np.einsum("sak,ska->sak", w, tks[0]) - 2 * w * d[:, 0, None, :]
         full = validation.energy[:, None] + terms.sum(-1)
         if rest:
             r_bv, r_gv_r, r_cross = rest[i]
@@ -397,6 +435,31 @@ def holdout_curves(
         truncated = np.maximum(validation.energy[:, None, None] + suffix[:, :, idx], 0.0) / nv
         curves.append(np.concatenate([truncated, full[:, :, None]], axis=-1))
     return curves
+
+
+def _group_matrix(
+    groups: np.ndarray | None,
+    n_targets: int,
+    spectrum: RidgeSpectrum,
+    ranks: Any,
+    validations: Sequence[RidgeSystems],
+) -> np.ndarray | None:
+    """The ``(G, m)`` 0/1 membership matrix of ``groups`` (None without groups)."""
+    if groups is None:
+        return None
+    g = np.asarray(groups)
+    if g.shape != (n_targets,) or not np.issubdtype(g.dtype, np.integer) or g.min() < 0:
+        raise ValueError(
+            f"groups must hold a non-negative integer per target ({n_targets}), got shape "
+            f"{g.shape} and dtype {g.dtype}"
+        )
+    if ranks is not None or not spectrum.is_complete:
+        raise ValueError("groups need a complete spectrum and no ranks; score ranks apart")
+    if any(v.target_energy is None for v in validations):
+        raise ValueError("groups need the validations' target_energy (per target)")
+    member = np.zeros((int(g.max()) + 1, n_targets))
+    member[g, np.arange(n_targets)] = 1.0
+    return member
 
 
 def spectral_coef(
@@ -438,89 +501,6 @@ def spectral_coef(
     if not spectrum.is_complete:
         coef += (systems.cross - c @ _h(vec)) / a[:, None, None]
     return coef
-
-
-def output_basis(coef: np.ndarray, gram: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The directions of the predictions ``F h`` by decreasing energy on the training set.
-
-    The eigenvectors of ``F G F^H`` (``G = D D^H``): the rank-``r`` filter ``U_r U_r^H F``
-    on the first ``r`` is the one nearest ``F`` in training prediction error (reduced-
-    rank regression, the Eckart-Young theorem for ``F D``).
-
-    Parameters
-    ----------
-    coef : ndarray, shape (m, K)
-        A filter.
-    gram : ndarray, shape (K, K)
-        The Gram of its training histories.
-
-    Returns
-    -------
-    energy : ndarray, shape (m,)
-        Decreasing.
-    basis : ndarray, shape (m, m)
-        Orthonormal columns in the same order.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from lqgfourier.eof import output_basis
-    >>> energy, basis = output_basis(np.array([[1.0, 0.0], [0.0, 0.1]]), np.eye(2))
-    >>> np.round(energy, 6).tolist()
-    [1.0, 0.01]
-    """
-    import scipy.linalg
-
-    z = (coef @ gram) @ _h(coef)
-    energy, basis = scipy.linalg.eigh((z + _h(z)) / 2, check_finite=False)
-    return energy[::-1].copy(), np.ascontiguousarray(basis[:, ::-1])
-
-
-def reduced_rank_curve(
-    coef: np.ndarray,
-    basis: np.ndarray,
-    validation: RidgeSystems,
-    ranks: Sequence[int] | np.ndarray,
-) -> np.ndarray:
-    """Validation error of the reduced-rank filters ``U_r U_r^H F``, for each rank.
-
-    ``||P_v - U_r U_r^H F D_v||^2 = E_v - sum_{j < r} (2 Re u_j^H X u_j - u_j^H Y u_j)``
-    with ``X = F B_v^H`` and ``Y = F G_v F^H``.
-
-    Parameters
-    ----------
-    coef : ndarray, shape (m, K)
-        The full-rank filter, in the form of ``validation``.
-    basis : ndarray, shape (m, m)
-        From :func:`output_basis`.
-    validation : RidgeSystems
-        One system (the global EOF).
-    ranks : sequence of int
-        Ranks to score.
-
-    Returns
-    -------
-    ndarray, shape (len(ranks),)
-        Squared validation error per sample, summed over the targets.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from lqgfourier.eof import (history_normal_equations_split, output_basis,
-    ...                             reduced_rank_curve, ridge_systems, solve_ridge)
-    >>> x = np.random.default_rng(0).normal(size=(300, 3))
-    >>> parts = history_normal_equations_split(x, lag=1, n_history=2, split=200)
-    >>> coef, _ = solve_ridge(parts.fit.gram, parts.fit.cross, alpha=1.0)
-    >>> basis = output_basis(coef, parts.fit.gram)[1]
-    >>> reduced_rank_curve(coef, basis, ridge_systems(parts.validation), [1, 3]).shape
-    (2,)
-    """
-    x_mat = coef @ _h(validation.cross[0])
-    y_mat = (coef @ validation.gram[0]) @ _h(coef)
-    gain = np.sum(basis.conj() * ((2 * x_mat - y_mat) @ basis), axis=0).real
-    total = validation.energy[0] - np.cumsum(gain)
-    idx = [min(max(int(r), 1), basis.shape[1]) - 1 for r in ranks]
-    return np.maximum(total[idx], 0.0) / float(validation.n_samples)
 
 
 def check_history(n_history: Any, *, auto: bool) -> int | tuple[int, ...] | str:

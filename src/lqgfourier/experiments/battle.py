@@ -257,9 +257,10 @@ class BattleResult:
         -------
         dict
             ``{atmosphere: {predictor: choice}}`` with ``alpha_relative`` (None for a
-            numeric ``alpha``), ``alpha_nm2`` (absolute; the median over pixels for a
-            local EOF), ``target``, ``rank`` (None: dense) and ``criterion_ratio`` (the
-            criterion's RMS over the quasi-integrator's on the validation block).
+            numeric ``alpha``), ``group_alphas`` (per edge ring, or None), ``alpha_nm2``
+            (absolute; the median over pixels for a local EOF or edge rings),
+            ``target``, ``rank`` (None: dense) and ``criterion_ratio`` (the criterion's
+            RMS over the quasi-integrator's on the validation block).
         """
         out: dict[str, dict[str, dict[str, Any]]] = {}
         for name, outcome in self.outcomes.items():
@@ -280,6 +281,9 @@ class BattleResult:
                     f"({c['alpha_nm2']:.3g} nm^2"
                     + (" median over pixels)" if label != "eof" else ")")
                 )
+                if c.get("group_alphas"):
+                    rings = "/".join(f"{a:.2g}" for a in c["group_alphas"])
+                    alpha = f"alpha per edge ring {rings} x the mean eigenvalue (outer to inner)"
                 rank = "dense" if c["rank"] is None else f"rank {c['rank']}"
                 ratio = c["criterion_ratio"]
                 crit = "GCV" if c.get("criterion") == "gcv" else "hold-out"
@@ -369,6 +373,11 @@ def _eof_choice(predictor: EOF) -> dict[str, Any]:
         ratio = float(np.sqrt(selection.score / selection.baseline))
     return {
         "alpha_relative": None if selection is None else float(selection.alpha),
+        "group_alphas": (
+            None
+            if selection is None or selection.group_alphas is None
+            else [float(a) for a in selection.group_alphas]
+        ),
         "alpha_nm2": float(alpha),
         "target": predictor.target_,
         "rank": predictor.rank_,

@@ -61,6 +61,8 @@ def plot_eof_selection(
         np.log(selection.alpha), np.log(selection.alphas), selection.curves[selection.target]
     )))  # fmt: skip
     ax.plot([selection.alpha], [chosen], "r*", ms=12, label=f"chosen ({selection.target})")
+    if selection.group_curves is not None and selection.group_alphas is not None:
+        _draw_groups(ax, selection)
     ax.set_xlabel("alpha / mean eigenvalue of the Gram")
     name = "hold-out" if selection.criterion == "holdout" else "GCV"
     ax.set_ylabel(f"{name} RMS per target ({unit})")
@@ -69,6 +71,31 @@ def plot_eof_selection(
     if title:
         ax.set_title(title)
     return ax
+
+
+def _draw_groups(ax: Axes, selection: RidgeSelection) -> None:
+    """Each group's curve (RMS per target of the group) and its own choice."""
+    assert selection.group_curves is not None and selection.groups is not None
+    assert selection.group_alphas is not None
+    curves = selection.group_curves[selection.target]
+    sizes = np.bincount(selection.groups, minlength=curves.shape[1])
+    scale = selection.groups.size / np.maximum(sizes, 1)  # shares of the mean -> group means
+    colours = _colours(curves.shape[1])
+    for g, (alpha, colour) in enumerate(zip(selection.group_alphas, colours, strict=True)):
+        rms = np.sqrt(curves[:, g] * scale[g])
+        label = "per edge ring (outer to inner)" if g == 0 else None
+        ax.loglog(selection.alphas, rms, "-", lw=0.8, color=colour, label=label)
+        ax.plot([alpha], [np.interp(np.log(alpha), np.log(selection.alphas), rms)], "o",
+                color=colour, ms=4)  # fmt: skip
+    ax.axhline(np.sqrt(selection.dense_score), color="r", ls=":", lw=1,
+               label="each ring at its alpha")  # fmt: skip
+
+
+def _colours(n: int) -> list:
+    """``n`` colours from outer (dark) to inner (light) rings."""
+    import matplotlib
+
+    return [matplotlib.colormaps["viridis"](x) for x in np.linspace(0.0, 0.9, n)]
 
 
 def plot_eof_ranks(
@@ -112,8 +139,7 @@ def plot_eof_ranks(
         raise ValueError("the selection scored no rank; fit a global EOF with rank='auto'")
     ax = _axes(ax)
     ax.semilogx(selection.ranks, np.sqrt(selection.rank_curve), "o-", ms=3, label="low rank")
-    dense = float(np.nanmin(selection.curves[selection.target]))
-    ax.axhline(np.sqrt(dense), color="C1", ls=":", label="dense")
+    ax.axhline(np.sqrt(selection.dense_score), color="C1", ls=":", label="dense")
     ax.axhline(np.sqrt(selection.baseline), color="k", ls="--", lw=1, label="quasi-integrator")
     if selection.rank is not None:
         i = list(selection.ranks).index(selection.rank)

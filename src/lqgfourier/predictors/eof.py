@@ -32,7 +32,7 @@ from ..eof import filter as fir
 from ..eof.cvxpy_form import fit_cvxpy
 from ..eof.fitting import fit_global_ridge, fit_local_ridge
 from ..eof.forgetting import Forgetting
-from ..eof.geometry import neighbor_indices, square_tiles
+from ..eof.geometry import edge_rings, neighbor_indices, square_tiles
 from ..eof.options import checked_options
 from ..eof.products import DEFAULT_CHUNK
 from ..eof.records import RidgeFit, RidgeSelection
@@ -105,6 +105,10 @@ class EOF(BasePredictor):
         (default): with ``alpha="auto"``, the smallest rank whose criterion RMS is within
         :data:`lqgfourier.eof.RANK_TOLERANCE` of the dense filter's (dense if no rank
         below break-even qualifies); dense with a numeric ``alpha``. None: dense.
+    alpha_groups : {"edge", None}, optional
+        Global EOF on Screens, ``alpha="auto"``: ``"edge"`` (default), one ``alpha`` per
+        ring of pupil pixels by depth from the edge (:func:`lqgfourier.eof.edge_rings`),
+        where unseen turbulence enters; None: one ``alpha`` for all pixels.
     local_radius : int, optional
         None (default): global EOF. An integer ``r >= 0``: local EOF, each pupil pixel
         predicted from the pupil pixels within ``r`` pixels along each axis (a
@@ -145,7 +149,7 @@ class EOF(BasePredictor):
     neighbors_ : ndarray of int, shape (p, a), or None
         Local EOF: feature index of each neighbour, -1 outside the pupil.
     alpha_ : float or ndarray
-        Absolute regularisation used (per pixel for a local EOF).
+        Absolute regularisation (per pixel for a local EOF or with ``alpha_groups``).
     target_ : str
         Target form fitted: ``"absolute"`` or ``"increment"``.
     rank_ : int or None
@@ -214,6 +218,7 @@ class EOF(BasePredictor):
         holdout: float = 0.2,
         alphas: Sequence[float] | None = None,
         rank: int | Literal["auto"] | None = "auto",
+        alpha_groups: Literal["edge"] | None = "edge",
         local_radius: int | None = None,
         solver: Literal["cholesky", "cvxpy"] = "cholesky",
         l1: float = 0.0,
@@ -232,6 +237,7 @@ class EOF(BasePredictor):
         self.holdout = holdout
         self.alphas = alphas
         self.rank = rank
+        self.alpha_groups = alpha_groups
         self.local_radius = local_radius
         self.solver = solver
         self.l1 = l1
@@ -321,9 +327,10 @@ class EOF(BasePredictor):
         }
         fit: RidgeFit
         if self.local_radius is None:
-            fit = fit_global_ridge(frames, rank=self.rank, **options)
+            groups = None if mask is None or self.alpha_groups is None else edge_rings(mask)
+            fit = fit_global_ridge(frames, rank=self.rank, groups=groups, **options)
             self.coef_ = np.ascontiguousarray(fit.coef[0])
-            self.alpha_ = float(fit.alpha[0])
+            self.alpha_ = float(fit.alpha[0]) if fit.alpha.size == 1 else fit.alpha
             self.factors_ = fit.factors
         else:
             neighbors, tiles = self._geometry(mask)
@@ -396,10 +403,8 @@ class EOF(BasePredictor):
             self.reset()
 
     def _apply(self, history: np.ndarray, m: int) -> np.ndarray:
-        """Predictions ``(m, p)`` from ``history`` frames ``(m + n - 1, p)``.
-
-        Row ``i`` uses history rows ``i + n - 1 - j`` for ``j = 0 .. n - 1``.
-        """
+        """Predictions ``(m, p)`` from ``history`` ``(m + n - 1, p)``: row ``i`` from
+        history rows ``i + n - 1 - j``, ``j = 0 .. n - 1``."""
         n = self.n_history_
         if self.neighbors_ is None:
             stacked = np.concatenate([history[n - 1 - j : n - 1 - j + m] for j in range(n)], 1)
@@ -442,11 +447,10 @@ class EOF(BasePredictor):
         for c0 in range(n - 1, n_frames - lag, chunk):
             c1 = min(n_frames - lag, c0 + chunk)
             history = self._features(data.array[c0 - (n - 1) : c1])
-            prediction = self._apply(history, c1 - c0)
-            if self.kind_ == "screens":
-                out[c0 + lag : c1 + lag, self.pupil_] = prediction
-            else:
-                out[c0 + lag : c1 + lag] = prediction
+            rows = slice(c0 + lag, c1 + lag)
+            out[(rows, self.pupil_) if self.kind_ == "screens" else rows] = self._apply(
+                history, c1 - c0
+            )
         return out
 
     def _step(self, frame: np.ndarray) -> np.ndarray:

@@ -247,9 +247,12 @@ def _eof_section(report: Report, result: BattleResult) -> None:
         '`alpha="auto"` fits the global EOF on the first 80 % of its training frames '
         "and scores every `alpha` of the grid, in both target forms (`x(t + lag)` and the "
         "increment `x(t + lag) - x(t)`), on the last 20 %, from one eigendecomposition of "
-        "the early Gram; the best is refitted on every training frame. The dashed line is "
-        "the quasi-integrator on the same validation block, which the increment form "
-        "reaches as `alpha` grows. No test frame is used."
+        "the early Gram; the best is refitted on every training frame. With "
+        '`alpha_groups="edge"` (default) each ring of pupil pixels, by depth from the '
+        "edge, takes the best `alpha` of its own curve (thin lines, outer to inner): the "
+        "edge, where unseen turbulence enters, wants more regularisation than the "
+        "interior. The dashed line is the quasi-integrator on the same validation block, "
+        "which the increment form reaches as `alpha` grows. No test frame is used."
     )
     for name, eof in shown:
         selection = eof.selection_
