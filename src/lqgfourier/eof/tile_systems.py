@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .products import DEFAULT_CHUNK
+from .products import DEFAULT_CHUNK, _conj
 from .ridge import regularisation
 
 __all__ = ["TilePlan", "sampled_products", "solve_systems"]
@@ -65,10 +65,6 @@ class TilePlan:
             # memory of the Grams themselves).
             index = (cols[:, :, None] * size + cols[:, None, :]).astype(np.int32)
             self.tiles.append((targets, members, cols, index))
-
-
-def _conj(x: np.ndarray) -> np.ndarray:
-    return x.conj() if np.iscomplexobj(x) else x
 
 
 def sampled_products(
