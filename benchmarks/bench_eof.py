@@ -156,8 +156,9 @@ def _global_fit(quick: bool) -> list[BenchResult]:
         fixed_s, fixed_peak, fixed_notes = _timed_fits("global-fixed", str(path), 1)
     detail = (
         f"48x48 px x n_history 3 = 6912 features, {n_frames} frames of a float32 .npy "
-        f"memmap, float64 products, alpha='auto' (criterion='auto': GCV at 8.7 samples "
-        f"per feature; target form and rank included), medians over subprocess runs; {notes}"
+        f"memmap, float64 products, alpha='auto' (criterion='auto': the hold-out of the last "
+        f"fifth, an alpha per edge ring; target form and rank included), medians over "
+        f"subprocess runs; {notes}"
     )
     return [
         BenchResult(
