@@ -115,7 +115,10 @@ def test_battle_report_files(tiny_battle, tmp_path) -> None:
     choice = saved["eof_choices"]["single-14"]["eof"]
     eof = tiny_battle.outcomes["single-14"].predictors["eof"]
     assert choice["alpha_relative"] == eof.selection_.alpha and choice["target"] == eof.target_
-    assert f"- single-14 eof: alpha {eof.selection_.alpha:.3g} x the mean eigenvalue" in md
+    rings = eof.selection_.group_alphas  # the global EOF takes an alpha per edge ring
+    assert rings is not None and choice["group_alphas"] == [float(a) for a in rings]
+    listed = "/".join(f"{a:.2g}" for a in rings)
+    assert f"- single-14 eof: alpha per edge ring {listed} x the mean eigenvalue" in md
 
 
 def test_battle_bad_input() -> None:
