@@ -73,16 +73,11 @@ def _refit_dense(
     full: RidgeSystems, form: str, alpha_rel: float, *, keep_gram: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cholesky refit on every sample; ``full.gram`` is overwritten unless ``keep_gram``."""
+    if full.gram.shape[0] == 1:  # one global system: every row at the same alpha
+        rows = np.full(full.cross.shape[1], alpha_rel)
+        coef, alpha = _refit_rows(full, form, rows, keep_gram=keep_gram)
+        return coef, alpha[:1]
     target = _in_form(full, form)
-    if full.gram.shape[0] == 1:
-        coef, alpha = solve_ridge(
-            full.gram[0],
-            target.cross[0],
-            alpha=alpha_rel,
-            alpha_scale="relative",
-            overwrite=not keep_gram,
-        )
-        return coef[None], np.array([alpha])
     coef, alphas = solve_ridge_batched(
         full.gram, target.cross[:, 0], alpha=alpha_rel, alpha_scale="relative", valid=full.valid
     )
@@ -118,9 +113,8 @@ def _rows_coef(
     out = np.empty(systems.cross.shape[1:], dtype=np.result_type(systems.cross, float))
     for value in np.unique(alpha_abs):
         rows = alpha_abs == value
-        out[rows] = spectral_coef(spectrum, replace(systems, cross=systems.cross[:, rows]), value)[
-            0
-        ]
+        subset = replace(systems, cross=systems.cross[:, rows])
+        out[rows] = spectral_coef(spectrum, subset, value)[0]
     return out
 
 
