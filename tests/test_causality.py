@@ -52,6 +52,9 @@ PREDICTOR_FACTORIES: dict[str, Callable[[int], lf.Predictor]] = {
     # radius 0 (each pixel / mode from its own history) is the local form valid on both
     # Screens and Modes; tests/test_eof.py checks the causality of radius 2 on screens.
     "eof-local": lambda lag: lf.EOF(lag=lag, n_history=3, local_radius=0),
+    "eof-local-shared": lambda lag: lf.EOF(
+        lag=lag, n_history=3, local_radius=0, local_shared=True
+    ),
     # Refits every 128 (global) or 64 frames, before and after the perturbed frame: the
     # global one re-selects alpha at each (the default), the local one keeps the static
     # alpha. A fixed static alpha spares the static selection, which "eof" covers.

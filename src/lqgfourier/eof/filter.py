@@ -20,6 +20,7 @@ if TYPE_CHECKING:
 __all__ = [
     "compile_filter",
     "fir_blocks",
+    "fir_frequency_response",
     "fir_matrix_transfer_function",
     "fir_response_matrix",
     "fir_transfer_function",
@@ -165,6 +166,33 @@ def fir_transfer_function(h: np.ndarray, dt: float) -> control.TransferFunction:
     if not np.iscomplexobj(h):
         return control.tf(list(np.real(h)), list(den), dt)
     return real_transfer_function(np.asarray(h), den, dt)
+
+
+def fir_frequency_response(h: np.ndarray, freqs_hz: Any, dt: float) -> np.ndarray:
+    """``H(exp(2 pi i f dt)) = sum_j h_j exp(-2 pi i f dt j)`` of one FIR filter.
+
+    Parameters
+    ----------
+    h : ndarray, shape (n_history,)
+        Coefficients, ``h_j`` multiplying ``x(t - j)``.
+    freqs_hz : array_like
+        Frequencies in Hz.
+    dt : float
+        Frame period, s.
+
+    Returns
+    -------
+    ndarray, complex, shaped like ``freqs_hz``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof.filter import fir_frequency_response
+    >>> np.round(fir_frequency_response(np.array([2.0, -1.0]), [0.0, 250.0], 1e-3), 12)
+    array([1.+0.j, 2.+1.j])
+    """
+    z_inv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) * dt)
+    return np.asarray(np.polynomial.polynomial.polyval(z_inv, np.asarray(h)))
 
 
 def fir_response_matrix(blocks: np.ndarray, freqs_hz: np.ndarray, dt: float) -> np.ndarray:

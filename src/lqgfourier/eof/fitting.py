@@ -25,6 +25,7 @@ from .normal_equations import (
     local_normal_equations,
     local_normal_equations_split,
 )
+from .pooling import complete_pixels, pool_equations, pool_split
 from .products import AlphaScale, _Frames
 from .records import RidgeFit
 from .ridge import regularisation, solve_ridge, solve_ridge_batched
@@ -296,6 +297,7 @@ def fit_local_ridge(
     alphas: Sequence[float] | None = None,
     chunk: int,
     progress: bool = False,
+    shared: bool = False,
 ) -> RidgeFit:
     """Fit the local filters (one small system per pixel) with one shared choice.
 
@@ -315,6 +317,9 @@ def fit_local_ridge(
         Frames per chunk when streaming.
     progress : bool, optional
         A progress bar over the frames.
+    shared : bool, optional
+        The pixels whose every neighbour exists share one filter, fitted on all their
+        samples (:mod:`lqgfourier.eof.pooling`); default False: every pixel its own.
 
     Returns
     -------
@@ -338,8 +343,10 @@ def fit_local_ridge(
     """
     from .selection import DEFAULT_ALPHAS
 
+    pool = complete_pixels(neighbors) if shared else None
+
     def build(n: int) -> Any:
-        return local_normal_equations(
+        ne = local_normal_equations(
             frames,
             neighbors,
             lag=lag,
@@ -349,9 +356,10 @@ def fit_local_ridge(
             chunk=chunk,
             progress=progress,
         )
+        return ne if pool is None else pool_equations(ne, pool)
 
     def build_split(n: int, split: int) -> HoldoutSplit:
-        return local_normal_equations_split(
+        parts = local_normal_equations_split(
             frames,
             neighbors,
             lag=lag,
@@ -362,6 +370,7 @@ def fit_local_ridge(
             chunk=chunk,
             progress=progress,
         )
+        return parts if pool is None else pool_split(parts, pool)
 
     return _run(
         build,

@@ -26,6 +26,7 @@ def checked_options(
     rank: Any,
     alpha_groups: Any,
     local_radius: int | None,
+    local_shared: Any,
     solver: str,
     l1: float,
     max_gain: float | None,
@@ -42,7 +43,7 @@ def checked_options(
         As for :class:`lqgfourier.EOF` (``lag`` already checked).
     alpha_groups
         As for :class:`lqgfourier.EOF`.
-    local_radius, solver, l1, max_gain, dtype, chunk, progress, adapt
+    local_radius, local_shared, solver, l1, max_gain, dtype, chunk, progress, adapt
         As for :class:`lqgfourier.EOF`.
 
     Returns
@@ -91,6 +92,15 @@ def checked_options(
             raise ValueError("rank applies to the global EOF; use rank=None with local_radius")
     if local_radius is not None:
         check_int(local_radius, "local_radius", minimum=0)
+    if local_shared not in (True, False):
+        raise ValueError(f"local_shared must be True or False, got {local_shared!r}")
+    if local_shared and local_radius is None:
+        raise ValueError("local_shared needs a local EOF; pass local_radius, e.g. 2")
+    if local_shared and (solver != "cholesky" or out["adapt"] is not None):
+        raise ValueError(
+            "local_shared=True is fitted in closed form and static; use solver='cholesky' "
+            "and adapt=None, or local_shared=False"
+        )
     out["max_gain"] = None if max_gain is None else check_positive(max_gain, "max_gain")
     if solver == "cholesky" and (out["l1"] > 0 or out["max_gain"] is not None):
         raise ValueError("l1 and max_gain need solver='cvxpy'; the closed form has neither")

@@ -115,6 +115,9 @@ class EOF(BasePredictor):
         ``(2r + 1) x (2r + 1)`` patch) in each history frame, with one shared relative
         ``alpha`` and target form under ``"auto"``. On Modes only ``r = 0`` exists: each
         mode predicted from its own history (a diagonal filter).
+    local_shared : bool, optional
+        Local EOF: the pixels whose patch lies wholly in the pupil share one filter
+        (:mod:`lqgfourier.eof.pooling`; static, closed form). Default False.
     solver : {"cholesky", "cvxpy"}, optional
         ``"cholesky"`` (default): closed form. ``"cvxpy"``: a cvxpy problem in Gram form
         (:class:`lqgfourier.eof.CvxpyRidge`) that accepts ``l1`` and ``max_gain``: real
@@ -220,6 +223,7 @@ class EOF(BasePredictor):
         rank: int | Literal["auto"] | None = "auto",
         alpha_groups: Literal["edge"] | None = "edge",
         local_radius: int | None = None,
+        local_shared: bool = False,
         solver: Literal["cholesky", "cvxpy"] = "cholesky",
         l1: float = 0.0,
         max_gain: float | None = None,
@@ -239,6 +243,7 @@ class EOF(BasePredictor):
         self.rank = rank
         self.alpha_groups = alpha_groups
         self.local_radius = local_radius
+        self.local_shared = local_shared
         self.solver = solver
         self.l1 = l1
         self.max_gain = max_gain
@@ -334,7 +339,8 @@ class EOF(BasePredictor):
             self.factors_ = fit.factors
         else:
             neighbors, tiles = self._geometry(mask)
-            fit = fit_local_ridge(frames, neighbors, tiles=tiles, **options)
+            shared = bool(self.local_shared)
+            fit = fit_local_ridge(frames, neighbors, tiles=tiles, shared=shared, **options)
             self.coef_ = fit.coef[:, 0].reshape(self.n_features_, fit.n_history, -1)
             self.neighbors_ = neighbors
             self.alpha_ = fit.alpha
@@ -363,9 +369,8 @@ class EOF(BasePredictor):
         self.n_history_ = params["n_history"]
         self.n_samples_ = n_samples
         self.alpha_ = alpha
-        self.coef_ = (
-            coef if neighbors is None else coef.reshape(self.n_features_, self.n_history_, -1)
-        )
+        local = neighbors is not None
+        self.coef_ = coef.reshape(self.n_features_, self.n_history_, -1) if local else coef
         self.neighbors_ = neighbors
 
     # -- applying the filter ---------------------------------------------------------------
@@ -419,8 +424,7 @@ class EOF(BasePredictor):
     def _features(self, array: np.ndarray) -> np.ndarray:
         """Features ``(m, p)`` of frames ``array`` in the compute dtype."""
         block = np.asarray(array)
-        if self.kind_ == "screens":
-            block = block[:, self.pupil_]
+        block = block[:, self.pupil_] if self.kind_ == "screens" else block
         return block.astype(self._dtype, copy=False)
 
     def _predict(self, data: DataSet) -> np.ndarray:
@@ -500,10 +504,8 @@ class EOF(BasePredictor):
 
     # -- frequency domain ------------------------------------------------------------------
     def fir_coefficients(self) -> np.ndarray:
-        """The filter as dense blocks ``F_j``, shape ``(n_history, p, p)``.
-
-        ``prediction(t + lag) = sum_j F_j x(t - j)`` over the features (pupil pixels in C
-        order, or modes). For a local EOF the blocks are mostly zero.
+        """The filter as dense blocks ``F_j``: ``prediction(t + lag) = sum_j F_j x(t - j)``
+        over the features (pupil pixels in C order, or modes); mostly zero if local.
 
         Returns
         -------
@@ -551,10 +553,7 @@ class EOF(BasePredictor):
         -------
         ndarray, complex, shaped like ``freqs_hz``
         """
-        h = self.mode_coefficients(mode)
-        freqs = np.asarray(freqs_hz, dtype=float)
-        z_inv = np.exp(-2j * np.pi * freqs * self.dt_)
-        return np.polynomial.polynomial.polyval(z_inv, h)
+        return fir.fir_frequency_response(self.mode_coefficients(mode), freqs_hz, self.dt_)
 
     def frequency_response_matrix(self, freqs_hz: np.ndarray) -> np.ndarray:
         """Full MIMO response ``H(f) = sum_j F_j exp(-2 pi i f dt j)`` (small systems).
