@@ -23,7 +23,10 @@ Targets:
 
 Parts: ``--part optimum``, ``--part optimum-pfc`` (PFC alone, also scored from test frame
 ``STEADY_FROM``: the optimum is the steady state and the filters start from a zero
-state), ``--part realistic``, ``--part keck`` (default all but ``optimum-pfc``).
+state), ``--part optimum-shared`` (``eof-local-shared``: ``n_history="auto"`` with
+``local_shared=True``, one filter for the pixels whose patch lies in the square),
+``--part realistic``, ``--part keck`` (default all but ``optimum-pfc`` and
+``optimum-shared``).
 ``python benchmarks/bench_realistic.py --json benchmarks/results/realistic.json`` writes
 the measurements.
 """
@@ -50,6 +53,7 @@ NOISE_LEVELS = (1.0, 2.0, 5.0, 10.0, 20.0, 30.0)
 # tens to hundreds of frames to converge at high noise, so the steady-state score starts
 # this many frames into the test set (the EOF, without state, is steady after its history).
 STEADY_FROM = 500
+OPTIMUM_NAMES = ("pfc", "eof-local", "eof-local-auto")
 
 
 def _eof_adaptive_exists() -> bool:
@@ -57,7 +61,7 @@ def _eof_adaptive_exists() -> bool:
 
 
 def _optimum_case(
-    noise_nm: float, *, n: int, n_train: int, n_test: int, eof: bool = True
+    noise_nm: float, *, n: int, n_train: int, n_test: int, names: tuple[str, ...] = OPTIMUM_NAMES
 ) -> dict[str, Any]:
     diameter = n / 6.0  # the study's 1/6 m pixel
     model = lf.atmosphere.boiling_model(
@@ -79,13 +83,14 @@ def _optimum_case(
     train, _ = measured.split(n_train)
     _, test = truth.split(n_train)
     _, test_measured = measured.split(n_train)
-    predictors: dict[str, lf.BasePredictor] = {
+    every: dict[str, lf.BasePredictor] = {
         "integrator": lf.Integrator(lag=LAG),
         "pfc": lf.PFC(lag=LAG, noise_var="auto", edge="masked", pad_factor=1),
+        "eof-local": lf.EOF(lag=LAG, n_history=3, local_radius=2),
+        "eof-local-auto": lf.EOF(lag=LAG, n_history="auto", local_radius=2),
+        "eof-local-shared": lf.EOF(lag=LAG, n_history="auto", local_radius=2, local_shared=True),
     }
-    if eof:
-        predictors["eof-local"] = lf.EOF(lag=LAG, n_history=3, local_radius=2)
-        predictors["eof-local-auto"] = lf.EOF(lag=LAG, n_history="auto", local_radius=2)
+    predictors = {k: p for k, p in every.items() if k == "integrator" or k in names}
     cpu = {}
     for name, p in predictors.items():
         clock = time.process_time()
@@ -182,8 +187,8 @@ def measure(quick: bool, parts: tuple[str, ...] = ("optimum", "realistic", "keck
     """Every measurement of the chosen parts, as plain values."""
     n, n_train, n_test = (24, 3000, 1000) if quick else (48, 6000, 2000)
     out: dict[str, Any] = {"quick": quick, "eof_adaptive": _eof_adaptive_exists()}
+    levels = NOISE_LEVELS[2::2] if quick else NOISE_LEVELS
     if "optimum" in parts:
-        levels = NOISE_LEVELS[2::2] if quick else NOISE_LEVELS
         out["optimum"] = [
             _optimum_case(level, n=n, n_train=n_train, n_test=n_test) for level in levels
         ]
@@ -192,8 +197,13 @@ def measure(quick: bool, parts: tuple[str, ...] = ("optimum", "realistic", "keck
         out["optimum_openblas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS")
     if "optimum-pfc" in parts:  # PFC alone, scored in the steady state too
         out["optimum_pfc"] = [
-            _optimum_case(level, n=n, n_train=n_train, n_test=n_test, eof=False)
+            _optimum_case(level, n=n, n_train=n_train, n_test=n_test, names=("pfc",))
             for level in (NOISE_LEVELS[2::2] if quick else NOISE_LEVELS)
+        ]
+    if "optimum-shared" in parts:  # the local EOF with one filter for its interior pixels
+        out["optimum_shared"] = [
+            _optimum_case(level, n=n, n_train=n_train, n_test=n_test, names=("eof-local-shared",))
+            for level in levels
         ]
     if "realistic" in parts:
         out["realistic"] = _realistic(quick=quick)
@@ -206,9 +216,9 @@ def collect(quick: bool, measured: dict[str, Any] | None = None) -> list[BenchRe
     m = measure(quick) if measured is None else measured
     results = []
     steady_pfc = {case["noise_nm"]: case for case in m.get("optimum_pfc", [])}
-    for case in m.get("optimum", []):
+    for case in m.get("optimum", []) + m.get("optimum_shared", []):
         level = case["noise_nm"]
-        for name in ("pfc", "eof-local", "eof-local-auto"):
+        for name in (*OPTIMUM_NAMES, "eof-local-shared"):
             if name not in case:
                 continue
             ratio = case[name]["over_optimum"]
