@@ -26,7 +26,7 @@ from .normal_equations import (
     local_normal_equations,
     local_normal_equations_split,
 )
-from .pooling import complete_pixels, pool_equations, pool_split
+from .pooling import PixelGroups, pixel_groups
 from .products import grouped_lagged_products, lagged_products
 from .records import RANK_TOLERANCE, RidgeFit, RidgeSelection, rank_grid
 from .ridge import regularisation, solve_ridge, solve_ridge_batched
@@ -55,11 +55,11 @@ __all__ = [
     "HoldoutSplit",
     "LocalNormalEquations",
     "NormalEquations",
+    "PixelGroups",
     "RidgeFit",
     "RidgeSelection",
     "RidgeSpectrum",
     "RidgeSystems",
-    "complete_pixels",
     "decayed_normal_equations",
     "edge_rings",
     "fit_cvxpy",
@@ -80,8 +80,7 @@ __all__ = [
     "neighbor_indices",
     "output_basis",
     "partial_spectrum",
-    "pool_equations",
-    "pool_split",
+    "pixel_groups",
     "rank_grid",
     "reduced_rank_curve",
     "regularisation",

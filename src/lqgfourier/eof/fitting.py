@@ -25,7 +25,7 @@ from .normal_equations import (
     local_normal_equations,
     local_normal_equations_split,
 )
-from .pooling import complete_pixels, pool_equations, pool_split
+from .pooling import pixel_groups
 from .products import AlphaScale, _Frames
 from .records import RidgeFit
 from .ridge import regularisation, solve_ridge, solve_ridge_batched
@@ -318,8 +318,9 @@ def fit_local_ridge(
     progress : bool, optional
         A progress bar over the frames.
     shared : bool, optional
-        The pixels whose every neighbour exists share one filter, fitted on all their
-        samples (:mod:`lqgfourier.eof.pooling`); default False: every pixel its own.
+        One filter per kind of pixel (the same neighbours present), fitted on the summed
+        equations of its pixels (:mod:`lqgfourier.eof.pooling`); default False: one per
+        pixel.
 
     Returns
     -------
@@ -343,7 +344,7 @@ def fit_local_ridge(
     """
     from .selection import DEFAULT_ALPHAS
 
-    pool = complete_pixels(neighbors) if shared else None
+    pool = pixel_groups(neighbors) if shared else None
 
     def build(n: int) -> Any:
         ne = local_normal_equations(
@@ -355,11 +356,22 @@ def fit_local_ridge(
             tiles=tiles,
             chunk=chunk,
             progress=progress,
+            pool=pool,
         )
-        return ne if pool is None else pool_equations(ne, pool)
+        if pool is None or alpha == "auto":
+            return ne
+        # A numeric alpha regularises each pixel's share: the mean of its kind's equations
+        # (the sums keep each pixel's weight in the criterion of alpha="auto").
+        size = pool.sizes.astype(float)
+        return replace(
+            ne,
+            gram=ne.gram / size[:, None, None],
+            cross=ne.cross / size[:, None],
+            target_energy=np.asarray(ne.target_energy) / size,
+        )
 
     def build_split(n: int, split: int) -> HoldoutSplit:
-        parts = local_normal_equations_split(
+        return local_normal_equations_split(
             frames,
             neighbors,
             lag=lag,
@@ -369,16 +381,16 @@ def fit_local_ridge(
             tiles=tiles,
             chunk=chunk,
             progress=progress,
+            pool=pool,
         )
-        return parts if pool is None else pool_split(parts, pool)
 
-    return _run(
+    fit = _run(
         build,
         build_split,
         None,
         len(frames),
         n_features=int(np.shape(neighbors)[1]),
-        n_systems=int(np.shape(neighbors)[0]),
+        n_systems=int(np.shape(neighbors)[0]) if pool is None else pool.n_groups,
         local=True,
         lag=lag,
         n_history=n_history,
@@ -390,3 +402,7 @@ def fit_local_ridge(
         alphas=DEFAULT_ALPHAS if alphas is None else alphas,
         rank=None,
     )
+    if pool is None:
+        return fit
+    per_pixel = fit.alpha if fit.alpha.size == 1 else fit.alpha[pool.labels]
+    return replace(fit, coef=fit.coef[pool.labels], alpha=per_pixel)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..core.validation import check_int
+from .pooling import PixelGroups
 from .products import (
     DEFAULT_CHUNK,
     _conj,
@@ -360,6 +361,7 @@ def local_normal_equations(
     chunk: int = DEFAULT_CHUNK,
     dtype: type = np.float64,
     progress: bool = False,
+    pool: PixelGroups | None = None,
 ) -> LocalNormalEquations:
     """Per-pixel normal equations of the local EOF, all pixels at once.
 
@@ -382,6 +384,9 @@ def local_normal_equations(
         Group label of each target (:func:`square_tiles`); the products are formed per
         group over the features its members reach. Default: one group (full ``p x p``
         products, right for a few features).
+    pool : PixelGroups, optional
+        Sum the equations of each kind of pixel (:func:`lqgfourier.eof.pixel_groups`):
+        one system per kind, ``neighbors`` those of its first pixel. Default: per pixel.
 
     Returns
     -------
@@ -410,7 +415,7 @@ def local_normal_equations(
     lags = _history_lags(lag, n_history)
     products = _stream_products(reader, lags, geometry.groups, chunk, progress)
     last = reader.n_frames - 1
-    return _assemble_local(products, reader, geometry, lags, lag, n_history, 0, last)
+    return _assemble_local(products, reader, geometry, lags, lag, n_history, 0, last, pool)
 
 
 def local_normal_equations_split(
@@ -424,12 +429,13 @@ def local_normal_equations_split(
     tiles: np.ndarray | None = None,
     chunk: int = DEFAULT_CHUNK,
     progress: bool = False,
+    pool: PixelGroups | None = None,
 ) -> HoldoutSplit:
     """The local normal equations before and after frame ``split``, and of all frames.
 
     Parameters
     ----------
-    frames, neighbors, lag, n_history, mask, tiles, chunk, progress
+    frames, neighbors, lag, n_history, mask, tiles, chunk, progress, pool
         As in :func:`local_normal_equations`.
     split : int
         First frame of the validation block.
@@ -463,11 +469,11 @@ def local_normal_equations_split(
     early, total = _stream_products(reader, lags, geometry.groups, chunk, progress, split=split)
     last = reader.n_frames - 1
     args = (reader, geometry, lags, lag, n_history)
-    fit = _assemble_local(early, *args, 0, split - 1)
-    full = _assemble_local(total, *args, 0, last)
+    fit = _assemble_local(early, *args, 0, split - 1, pool)
+    full = _assemble_local(total, *args, 0, last, pool)
     total -= early
     del early
-    validation = _assemble_local(total, *args, split, last)
+    validation = _assemble_local(total, *args, split, last, pool)
     return HoldoutSplit(fit, validation, full, split)
 
 
@@ -515,9 +521,14 @@ def _assemble_local(
     n_history: int,
     lo: int,
     hi: int,
+    pool: PixelGroups | None = None,
 ) -> LocalNormalEquations:
-    """The per-pixel normal equations of the samples whose frames lie in ``[lo, hi]``."""
+    """The per-pixel (or per-kind, with ``pool``) normal equations of the samples whose
+    frames lie in ``[lo, hi]``."""
     p, a = geo.neighbors.shape
+    # Summed block by block: a (p, K, K) array of per-pixel systems is never formed.
+    add = (lambda per_pixel: per_pixel) if pool is None else pool.sum
+    n_systems = p if pool is None else pool.n_groups
     valid, idx, loc = geo.valid, geo.idx, geo.loc
     pair_valid = valid[:, :, None] & valid[:, None, :]
     t0, t1 = lo + n_history - 1, hi - lag
@@ -525,7 +536,7 @@ def _assemble_local(
     window = {"lo": lo, "hi": hi}
     g_of = geo.labels[:, None, None]
     k = n_history * a
-    gram = np.zeros((p, k, k), dtype=reader.acc_dtype)
+    gram = np.zeros((n_systems, k, k), dtype=reader.acc_dtype)
     for i in range(n_history):
         for j in range(i, n_history):
             d = j - i
@@ -535,10 +546,11 @@ def _assemble_local(
                 xs, xl = edges[0][:, idx], edges[1][:, idx]  # (n_edge, p, a)
                 block -= np.matmul(xs.transpose(1, 2, 0), _conj(xl).transpose(1, 0, 2))
             block *= pair_valid
+            block = add(block)
             gram[:, i * a : (i + 1) * a, j * a : (j + 1) * a] = block
             if j > i:
                 gram[:, j * a : (j + 1) * a, i * a : (i + 1) * a] = _conj(block.transpose(0, 2, 1))
-    cross = np.zeros((p, k), dtype=reader.acc_dtype)
+    cross = np.zeros((n_systems, k), dtype=reader.acc_dtype)
     for j in range(n_history):
         d = lag + j
         row = products[index[d]][geo.labels[:, None], geo.self_loc[:, None], loc]
@@ -546,9 +558,10 @@ def _assemble_local(
         if edges is not None:
             xs, xl = edges[0], edges[1][:, idx]
             row -= np.matmul(xs.T[:, None, :], _conj(xl).transpose(1, 0, 2))[:, 0]
-        cross[:, j * a : (j + 1) * a] = row * valid
+        cross[:, j * a : (j + 1) * a] = add(row * valid)
     energy = products[index[0]][geo.labels, geo.self_loc, geo.self_loc].real.copy()
     edges = _edge_frames(reader, 0, t0 + lag, hi, **window)
     if edges is not None:
         energy -= np.sum(np.abs(edges[0]) ** 2, axis=0)
-    return LocalNormalEquations(gram, cross, geo.neighbors, t1 - t0 + 1, lag, n_history, energy)
+    neighbors = geo.neighbors if pool is None else geo.neighbors[pool.first]
+    return LocalNormalEquations(gram, cross, neighbors, t1 - t0 + 1, lag, n_history, add(energy))

@@ -1,128 +1,97 @@
-"""One filter shared by the local EOF's interior pixels (``lf.EOF(local_shared=True)``).
+"""One filter per kind of pixel for the local EOF (``lf.EOF(local_shared=True)``).
 
-In stationary turbulence every pixel whose whole neighbourhood lies in the pupil sees the
-same statistics, so its per-pixel regression estimates the same filter from its own
-samples alone. Replacing each such pixel's normal equations by their mean over those
-pixels gives every one of them the filter fitted on all their samples together: many
-times the samples for the same unknowns, which matters where the per-pixel fits are
-short of independent samples (WFS noise, slow decorrelation). Pixels nearer the edge,
-whose neighbourhoods are cut, keep their own equations. The mean (not the sum) keeps each
-pixel's share of the criterion: the hold-out error summed over pixels is then the pooled
-filter's error over the pooled pixels.
+In stationary turbulence two pixels whose neighbourhoods have the same shape (the same
+neighbours present, the same cut by the pupil's edge) see the same statistics, so their
+per-pixel regressions estimate the same filter, each from its own samples alone. Summing
+their normal equations fits that filter on all their samples at once: every interior pixel
+of a 48 x 48 square shares one system, each edge row its own. Many times the samples for
+the same unknowns, which matters where the per-pixel fits are short of independent samples
+(WFS noise, slow decorrelation), and one system per kind instead of one per pixel, which
+lets the patch and the history grow. The sums (not means) keep each pixel's share of the
+hold-out criterion.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
-from .normal_equations import HoldoutSplit, LocalNormalEquations
-
-__all__ = ["complete_pixels", "pool_equations", "pool_split"]
+__all__ = ["PixelGroups", "pixel_groups"]
 
 
-def complete_pixels(neighbors: np.ndarray) -> np.ndarray:
-    """The pixels whose every neighbour exists (``neighbors >= 0`` on the whole row).
+class PixelGroups:
+    """Pixels labelled by the shape of their neighbourhood, and how to sum over each kind.
+
+    Parameters
+    ----------
+    labels : ndarray of int, shape (p,)
+        The kind of each pixel, ``0 .. n_groups - 1``.
+
+    Attributes
+    ----------
+    labels : ndarray of int, shape (p,)
+    n_groups : int
+    first : ndarray of int, shape (n_groups,)
+        One pixel of each kind (its lowest index).
+    sizes : ndarray of int, shape (n_groups,)
+        Pixels of each kind.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgfourier.eof.pooling import PixelGroups
+    >>> groups = PixelGroups(np.array([1, 0, 1, 1]))
+    >>> groups.sum(np.array([1.0, 2.0, 3.0, 4.0])).tolist(), groups.sizes.tolist()
+    ([2.0, 8.0], [1, 3])
+    """
+
+    def __init__(self, labels: np.ndarray) -> None:
+        labels = np.asarray(labels)
+        if labels.ndim != 1 or not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
+            raise ValueError("labels must be one non-negative integer per pixel")
+        self.labels = labels
+        self.n_groups = int(labels.max()) + 1
+        self._order = np.argsort(labels, kind="stable")
+        self.sizes = np.bincount(labels, minlength=self.n_groups)
+        if np.any(self.sizes == 0):
+            raise ValueError("labels must use every value 0 .. max(labels)")
+        self._starts = np.concatenate([[0], np.cumsum(self.sizes)[:-1]])
+        self.first = self._order[self._starts]
+
+    def sum(self, per_pixel: np.ndarray) -> np.ndarray:
+        """Sums over the pixels of each kind, along the first axis.
+
+        Parameters
+        ----------
+        per_pixel : ndarray, shape (p, ...)
+
+        Returns
+        -------
+        ndarray, shape (n_groups, ...)
+        """
+        return np.add.reduceat(per_pixel[self._order], self._starts, axis=0)
+
+
+def pixel_groups(neighbors: np.ndarray) -> PixelGroups:
+    """The pixels grouped by which of their neighbours exist (``neighbors >= 0``).
 
     Parameters
     ----------
     neighbors : ndarray of int, shape (p, a)
-        Feature index of each pixel's neighbours, -1 outside the pupil.
+        Feature index of each pixel's neighbours, -1 outside the pupil
+        (:func:`lqgfourier.eof.neighbor_indices`).
 
     Returns
     -------
-    ndarray of bool, shape (p,)
+    PixelGroups
 
     Examples
     --------
     >>> import numpy as np
-    >>> from lqgfourier.eof import complete_pixels, neighbor_indices
-    >>> complete_pixels(neighbor_indices(np.ones((4, 4), bool), 1)).reshape(4, 4).sum()
-    np.int64(4)
+    >>> from lqgfourier.eof import neighbor_indices, pixel_groups
+    >>> groups = pixel_groups(neighbor_indices(np.ones((6, 6), bool), 1))
+    >>> groups.n_groups, int(groups.sizes.max())  # 3 x 3 kinds; 16 interior pixels
+    (9, 16)
     """
-    return np.all(np.asarray(neighbors) >= 0, axis=1)
-
-
-def pool_equations(ne: LocalNormalEquations, members: np.ndarray) -> LocalNormalEquations:
-    """``ne`` with the equations of every member pixel replaced by their mean.
-
-    Parameters
-    ----------
-    ne : LocalNormalEquations
-        Per-pixel normal equations; their arrays are overwritten (no copy of the
-        ``(p, K, K)`` Grams).
-    members : ndarray of bool, shape (p,)
-        The pixels that share one filter (:func:`complete_pixels`).
-
-    Returns
-    -------
-    LocalNormalEquations
-        The same arrays, the members' rows equal.
-
-    Raises
-    ------
-    ValueError
-        If ``members`` does not have one entry per pixel, or a member lacks a neighbour
-        (its features would not mean what the others' mean).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from lqgfourier.eof import local_normal_equations, neighbor_indices, pool_equations
-    >>> x = np.random.default_rng(0).normal(size=(50, 25))
-    >>> nb = neighbor_indices(np.ones((5, 5), bool), 1)
-    >>> ne = local_normal_equations(x, nb, lag=1, n_history=1)
-    >>> inner = np.all(nb >= 0, axis=1)
-    >>> mean = ne.gram[inner].mean(axis=0)
-    >>> bool(np.allclose(pool_equations(ne, inner).gram[inner], mean))
-    True
-    """
-    members = np.asarray(members, dtype=bool)
-    if members.shape != (ne.gram.shape[0],):
-        raise ValueError(
-            f"members must have one entry per pixel ({ne.gram.shape[0]}), got shape "
-            f"{members.shape}; use complete_pixels(neighbors)"
-        )
-    if not np.all(ne.neighbors[members] >= 0):
-        raise ValueError("every member pixel needs all its neighbours; use complete_pixels")
-    if not members.any():
-        return ne
-    ne.gram[members] = ne.gram[members].mean(axis=0)
-    ne.cross[members] = ne.cross[members].mean(axis=0)
-    energy = ne.target_energy
-    if energy is not None:
-        energy = np.array(energy, dtype=float)
-        energy[members] = energy[members].mean()
-    return replace(ne, target_energy=energy)
-
-
-def pool_split(split: HoldoutSplit, members: np.ndarray) -> HoldoutSplit:
-    """:func:`pool_equations` on each block of a time-blocked hold-out split.
-
-    Parameters
-    ----------
-    split : HoldoutSplit
-        Local normal equations before, after and across the split (overwritten).
-    members : ndarray of bool, shape (p,)
-        The pixels that share one filter.
-
-    Returns
-    -------
-    HoldoutSplit
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from lqgfourier.eof import local_normal_equations_split, neighbor_indices, pool_split
-    >>> x = np.random.default_rng(0).normal(size=(80, 25))
-    >>> nb = neighbor_indices(np.ones((5, 5), bool), 1)
-    >>> parts = pool_split(local_normal_equations_split(x, nb, lag=1, n_history=1, split=60),
-    ...                    np.all(nb >= 0, axis=1))
-    >>> bool(np.allclose(parts.validation.cross[6], parts.validation.cross[7]))
-    True
-    """
-    fit, validation, full = (
-        pool_equations(ne, members) for ne in (split.fit, split.validation, split.full)
-    )
-    return HoldoutSplit(fit, validation, full, split.split)
+    present = np.asarray(neighbors) >= 0
+    _, labels = np.unique(present, axis=0, return_inverse=True)
+    return PixelGroups(labels.reshape(-1))

@@ -116,8 +116,8 @@ class EOF(BasePredictor):
         ``alpha`` and target form under ``"auto"``. On Modes only ``r = 0`` exists: each
         mode predicted from its own history (a diagonal filter).
     local_shared : bool, optional
-        Local EOF: the pixels whose patch lies wholly in the pupil share one filter
-        (:mod:`lqgfourier.eof.pooling`; static, closed form). Default False.
+        Local EOF: one filter per kind of pixel (the same neighbours present), fitted on
+        all their samples (:mod:`lqgfourier.eof.pooling`; static). Default False.
     solver : {"cholesky", "cvxpy"}, optional
         ``"cholesky"`` (default): closed form. ``"cvxpy"``: a cvxpy problem in Gram form
         (:class:`lqgfourier.eof.CvxpyRidge`) that accepts ``l1`` and ``max_gain``: real
