@@ -18,7 +18,7 @@ from .contrast import (
 )
 from .noise import add_wfs_noise, noise_sigma, signal_rms
 from .open_loop import ReplayResult, ReplaySummary, replay, score
-from .optimum import ModeOptimum, exact_optimum
+from .optimum import ModeOptimum, exact_optimum, local_filter_optimum
 
 __all__ = [
     "ContrastCurve",
@@ -34,6 +34,7 @@ __all__ = [
     "contrast_curves",
     "coronagraph_image",
     "exact_optimum",
+    "local_filter_optimum",
     "mode_prediction_bound",
     "noise_sigma",
     "prediction_bound",

@@ -21,7 +21,7 @@ from ..atmosphere.boiling import BoilingModel
 from ..core.validation import check_int, check_positive
 from ..kalman.gains import steady_state_gains
 
-__all__ = ["ModeOptimum", "exact_optimum"]
+__all__ = ["ModeOptimum", "exact_optimum", "local_filter_optimum"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,3 +153,85 @@ def exact_optimum(model: BoilingModel, *, noise_nm: float = 0.0, lag: int = 2) -
         noise_nm=noise_nm,
         lag=lag,
     )
+
+
+def _covariance(model: BoilingModel, n_lags: int) -> np.ndarray:
+    """``R[tau, dy, dx] = E[x(t + tau, q + d) x(t, q)]`` of the screens' pixels, nm^2."""
+    n = model.grid_n
+    rho, variance = model.alpha, model.variance  # (layers, N, N): independent AR(1) terms
+    return np.stack(
+        [
+            np.real(np.fft.ifft2(np.sum(variance * rho**tau, axis=0))) / n**2
+            for tau in range(n_lags)
+        ]
+    )
+
+
+def local_filter_optimum(
+    model: BoilingModel, *, noise_nm: float, lag: int = 2, radius: int, n_history: int
+) -> float:
+    """The error of the best linear predictor from a ``(2 radius + 1)^2`` patch of noisy
+    pixels over ``n_history`` frames: the floor of a local EOF of that size.
+
+    On the periodic screens of ``model`` every pixel sees the same statistics, so the
+    Wiener filter of the patch (features ``x(t - j, q + o) + noise``, target the true
+    ``x(t + lag, q)``) follows from the pixels' space-time covariance, the inverse FFT of
+    the modes' AR(1) covariances; it is the limit of ``lf.EOF(local_radius=radius,
+    n_history=n_history, local_shared=True)`` with unlimited training frames.
+
+    Parameters
+    ----------
+    model : BoilingModel
+        As for :func:`exact_optimum` (periodic, boiling).
+    noise_nm : float
+        White measurement noise per pixel, nm RMS.
+    lag : int, optional
+        Frames ahead (default 2).
+    radius : int
+        Patch radius, pixels (``2 radius + 1`` at most the grid side).
+    n_history : int
+        Frames in the history.
+
+    Returns
+    -------
+    float
+        RMS error per pixel, nm (comparable with :attr:`ModeOptimum.rms_nm`).
+
+    Raises
+    ------
+    ValueError
+        For a model that :func:`exact_optimum` refuses, a negative noise, ``lag`` or
+        ``n_history`` below 1, or a patch wider than the grid.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> model = lf.atmosphere.boiling_model("single-14-boiling", n=16, diameter=16 / 6,
+    ...                                     pad_factor=1)
+    >>> best = lf.evaluation.exact_optimum(model, noise_nm=10.0).rms_nm
+    >>> small = lf.evaluation.local_filter_optimum(model, noise_nm=10.0, radius=1,
+    ...                                            n_history=2)
+    >>> bool(small > best)
+    True
+    """
+    exact_optimum(model, noise_nm=noise_nm, lag=lag)  # the same checks
+    radius = check_int(radius, "radius", minimum=0)
+    n_history = check_int(n_history, "n_history", minimum=1)
+    n = model.grid_n
+    if 2 * radius + 1 > n:
+        raise ValueError(f"radius={radius} makes a patch wider than the {n}-pixel grid")
+    cov = _covariance(model, lag + n_history)
+    offsets = np.arange(-radius, radius + 1)
+    dy, dx = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))
+    j = np.repeat(np.arange(n_history), dy.size)  # feature (frame t - j, pixel q + o)
+    oy, ox = np.tile(dy, n_history), np.tile(dx, n_history)
+    later = j[None, :] >= j[:, None]  # feature a's frame is at least as new as b's
+    tau = np.abs(j[None, :] - j[:, None])
+    sign = np.where(later, 1, -1)
+    gram = cov[
+        tau, (sign * (oy[:, None] - oy[None, :])) % n, (sign * (ox[:, None] - ox[None, :])) % n
+    ]
+    gram[np.diag_indices_from(gram)] += noise_nm**2
+    cross = cov[lag + j, -oy % n, -ox % n]
+    error = cov[0, 0, 0] - cross @ np.linalg.solve(gram, cross)
+    return math.sqrt(max(float(error), 0.0))
