@@ -23,8 +23,9 @@ Targets:
 
 Parts: ``--part optimum``, ``--part optimum-pfc`` (PFC alone, also scored from test frame
 ``STEADY_FROM``: the optimum is the steady state and the filters start from a zero
-state), ``--part optimum-shared`` (``eof-local-shared``: ``n_history="auto"`` with
-``local_shared=True``, one filter for the pixels whose patch lies in the square),
+state), ``--part optimum-shared`` (``eof-local-shared``: radius 3, ``n_history="auto"``,
+``local_shared=True``: one filter per kind of pixel; the radius chosen on validation seed
+2, ``docs/_scripts/measure_shared_eof.py``),
 ``--part realistic``, ``--part keck`` (default all but ``optimum-pfc`` and
 ``optimum-shared``).
 ``python benchmarks/bench_realistic.py --json benchmarks/results/realistic.json`` writes
