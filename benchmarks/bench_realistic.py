@@ -89,7 +89,7 @@ def _optimum_case(
         "pfc": lf.PFC(lag=LAG, noise_var="auto", edge="masked", pad_factor=1),
         "eof-local": lf.EOF(lag=LAG, n_history=3, local_radius=2),
         "eof-local-auto": lf.EOF(lag=LAG, n_history="auto", local_radius=2),
-        "eof-local-shared": lf.EOF(lag=LAG, n_history="auto", local_radius=2, local_shared=True),
+        "eof-local-shared": lf.EOF(lag=LAG, n_history="auto", local_radius=3, local_shared=True),
     }
     predictors = {k: p for k, p in every.items() if k == "integrator" or k in names}
     cpu = {}
