@@ -201,11 +201,12 @@ def measure(quick: bool, parts: tuple[str, ...] = ("optimum", "realistic", "keck
             _optimum_case(level, n=n, n_train=n_train, n_test=n_test, names=("pfc",))
             for level in (NOISE_LEVELS[2::2] if quick else NOISE_LEVELS)
         ]
-    if "optimum-shared" in parts:  # the local EOF with one filter for its interior pixels
+    if "optimum-shared" in parts:  # the local EOF with one filter per kind of pixel
         out["optimum_shared"] = [
             _optimum_case(level, n=n, n_train=n_train, n_test=n_test, names=("eof-local-shared",))
             for level in levels
         ]
+        out["optimum_sizes"] = [n, n_train, n_test]
     if "realistic" in parts:
         out["realistic"] = _realistic(quick=quick)
     if "keck" in parts:
