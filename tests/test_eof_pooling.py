@@ -141,6 +141,7 @@ def test_shared_filter_with_auto_alpha_predicts_as_well_as_the_own_fits() -> Non
         ({"local_shared": "yes", "local_radius": 1}, "local_shared must be"),
         ({"local_shared": True, "local_radius": 1, "adapt": True}, "adapt=None"),
         ({"local_shared": True, "local_radius": 1, "solver": "cvxpy", "alpha": 1.0}, "cholesky"),
+        ({"local_shared": True, "local_radius": 1, "criterion": "gcv"}, "criterion='auto'"),
     ],
 )
 def test_local_shared_option_errors_name_the_fix(options: dict, match: str) -> None:

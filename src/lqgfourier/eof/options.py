@@ -101,6 +101,9 @@ def checked_options(
             "local_shared=True is fitted in closed form and static; use solver='cholesky' "
             "and adapt=None, or local_shared=False"
         )
+    if local_shared and criterion == "gcv":
+        # GCV's degrees-of-freedom correction counts one pixel's samples, not a kind's.
+        raise ValueError("local_shared=True takes the hold-out; use criterion='auto'")
     out["max_gain"] = None if max_gain is None else check_positive(max_gain, "max_gain")
     if solver == "cholesky" and (out["l1"] > 0 or out["max_gain"] is not None):
         raise ValueError("l1 and max_gain need solver='cvxpy'; the closed form has neither")

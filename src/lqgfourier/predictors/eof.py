@@ -117,7 +117,7 @@ class EOF(BasePredictor):
         mode predicted from its own history (a diagonal filter).
     local_shared : bool, optional
         Local EOF: one filter per kind of pixel (the same neighbours present), fitted on
-        all their samples (:mod:`lqgfourier.eof.pooling`; static). Default False.
+        all their samples (:mod:`lqgfourier.eof.pooling`; static, hold-out). Default False.
     solver : {"cholesky", "cvxpy"}, optional
         ``"cholesky"`` (default): closed form. ``"cvxpy"``: a cvxpy problem in Gram form
         (:class:`lqgfourier.eof.CvxpyRidge`) that accepts ``l1`` and ``max_gain``: real
