@@ -79,12 +79,13 @@ for noise in NOISE_LEVELS:
 
 # %%
 # The ratio to the exact optimum versus noise: solid, measured; dashed, the floor of the
-# same patch and history. With 3000 training frames the pixels' own 5 x 5 filters over 8
-# frames (200 coefficients each) stay above the shared filter of the same size, which
-# every interior pixel fits on all their samples; the larger shared patch and history
-# gain most as the noise grows, where the Kalman filter averages furthest. On a square
-# this small the edge rows are a large share of the pixels, and their cut patches
-# predict less well than the floor, which assumes a whole patch.
+# same patch and history (the two 5 x 5 filters share theirs). With 3000 training frames
+# the pixels' own 5 x 5 filters over 8 frames (200 coefficients each) stay above the
+# shared filter of the same size, which each kind of pixel fits on all its samples;
+# the larger shared patch and history gain most as the noise grows, where the Kalman
+# filter averages furthest. On a square this small the edge rows are a large share of
+# the pixels, and their cut patches predict less well than the floor, which assumes a
+# whole patch.
 
 fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
 for (label, *_), color in zip(FILTERS, ("C0", "C1", "C2"), strict=True):
@@ -92,6 +93,8 @@ for (label, *_), color in zip(FILTERS, ("C0", "C1", "C2"), strict=True):
     ax.plot(NOISE_LEVELS, floors[label], "--", color=color)
 ax.axhline(1.0, color="k", lw=0.8)
 ax.set_xscale("log")
+ax.set_xticks(NOISE_LEVELS, labels=[f"{x:g}" for x in NOISE_LEVELS])
+ax.minorticks_off()
 ax.set_xlabel("WFS noise (nm RMS per pixel per frame)")
 ax.set_ylabel("residual RMS / exact optimum")
 ax.set_title("local EOF under noise (dashed: floor of that patch and history)")
