@@ -64,22 +64,11 @@ def _eof_adaptive_exists() -> bool:
 def _optimum_case(
     noise_nm: float, *, n: int, n_train: int, n_test: int, names: tuple[str, ...] = OPTIMUM_NAMES
 ) -> dict[str, Any]:
-    diameter = n / 6.0  # the study's 1/6 m pixel
-    model = lf.atmosphere.boiling_model(
-        "single-14-boiling", seed=SEED, n=n, diameter=diameter, pad_factor=1
+    model, truth = lf.evaluation.optimum_screens(
+        "single-14-boiling", n=n, n_frames=n_train + n_test, seed=SEED
     )
     optimum = lf.evaluation.exact_optimum(model, noise_nm=noise_nm, lag=LAG)
-    truth = lf.atmosphere.simulate_boiling(
-        "single-14-boiling",
-        n_frames=n_train + n_test,
-        seed=SEED,
-        n=n,
-        diameter=diameter,
-        pad_factor=1,
-        dtype=np.float64,
-    )
     square = np.ones((n, n), dtype=bool)
-    truth = lf.Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
     measured = lf.add_wfs_noise(truth, noise_nm=noise_nm, seed=SEED + 1)
     train, _ = measured.split(n_train)
     _, test = truth.split(n_train)

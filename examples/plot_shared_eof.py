@@ -31,20 +31,10 @@ FILTERS = (
     ("shared, 7 x 7 patch, 12 frames", 3, 12, True),
 )
 
-model = lf.atmosphere.boiling_model(
-    "single-14-boiling", seed=SEED, n=N, diameter=N / 6, pad_factor=1
-)
-truth = lf.atmosphere.simulate_boiling(
-    "single-14-boiling",
-    n_frames=N_TRAIN + N_TEST,
-    seed=SEED,
-    n=N,
-    diameter=N / 6,
-    pad_factor=1,
-    dtype=np.float64,
+model, truth = lf.evaluation.optimum_screens(
+    "single-14-boiling", n=N, n_frames=N_TRAIN + N_TEST, seed=SEED
 )
 square = np.ones((N, N), dtype=bool)
-truth = lf.Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
 
 # %%
 # Fit each filter on the noisy training frames, replay it on the noisy test frames and

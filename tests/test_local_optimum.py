@@ -97,18 +97,8 @@ def test_shared_local_eof_reaches_its_floor_on_the_interior() -> None:
     # test frames, one realisation: its turbulence power varies by a few per cent (the
     # integrator's replay in test_realistic.py agrees with theory to 3 %), hence 5 %.
     n, noise, radius, n_history = 16, 20.0, 1, 3
-    model = _model(n, "single-14-boiling", seed=7)
-    truth = lf.atmosphere.simulate_boiling(
-        "single-14-boiling",
-        n_frames=24_000,
-        seed=7,
-        n=n,
-        diameter=n / 6,
-        pad_factor=1,
-        dtype=np.float64,
-    )
+    model, truth = lf.evaluation.optimum_screens("single-14-boiling", n=n, n_frames=24_000, seed=7)
     square = np.ones((n, n), dtype=bool)
-    truth = lf.Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
     measured = lf.add_wfs_noise(truth, noise_nm=noise, seed=8)
     train, _ = measured.split(20_000)
     _, test = truth.split(20_000)

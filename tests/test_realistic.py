@@ -97,21 +97,9 @@ def test_optimum_with_noise_matches_scipy_dare_on_one_mode() -> None:
 
 def test_optimum_integrator_matches_replayed_integrator() -> None:
     n, noise_nm = 16, 10.0
-    model = lf.atmosphere.boiling_model(
-        "single-14-boiling", seed=5, n=n, diameter=n / 6, pad_factor=1
-    )
+    model, truth = lf.evaluation.optimum_screens("single-14-boiling", n=n, n_frames=4100, seed=5)
     opt = lf.evaluation.exact_optimum(model, noise_nm=noise_nm, lag=2)
-    truth = lf.atmosphere.simulate_boiling(
-        "single-14-boiling",
-        n_frames=4100,
-        seed=5,
-        n=n,
-        diameter=n / 6,
-        pad_factor=1,
-        dtype=np.float64,
-    )
     square = np.ones((n, n), dtype=bool)
-    truth = lf.Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
     noisy = lf.add_wfs_noise(truth, noise_nm=noise_nm, seed=6)
     _, test = truth.split(100)
     _, measured = noisy.split(100)
@@ -125,6 +113,25 @@ def test_optimum_integrator_matches_replayed_integrator() -> None:
     # The noise (100 nm^2 of ~135) is white: its mean square over 4000 x 255 values is
     # known to 0.2 %; the turbulence's, correlated over frames, to a few per cent.
     assert rms == pytest.approx(opt.integrator_rms_nm, rel=0.03)
+
+
+def test_optimum_screens_are_the_models_periodic_screens() -> None:
+    model, truth = lf.evaluation.optimum_screens("maunakea-boiling", n=8, n_frames=30, seed=4)
+    direct = lf.atmosphere.simulate_boiling(
+        "maunakea-boiling",
+        n_frames=30,
+        seed=4,
+        n=8,
+        diameter=8 / 6,
+        pad_factor=1,
+        dtype=np.float64,
+    )
+    np.testing.assert_array_equal(truth.phase, direct.phase)
+    assert truth.pupil.all() and truth.diameter == pytest.approx(8 / 6)
+    reference = lf.atmosphere.boiling_model(
+        "maunakea-boiling", seed=4, n=8, diameter=8 / 6, pad_factor=1
+    )
+    np.testing.assert_array_equal(model.alpha, reference.alpha)
 
 
 def test_optimum_refuses_padded_and_frozen_models() -> None:

@@ -57,20 +57,9 @@ def row(noise_nm: float, truth: lf.Screens, model) -> list[str]:
 
 
 def table() -> str:
-    model = lf.atmosphere.boiling_model(
-        "single-14-boiling", seed=SEED, n=N, diameter=N / 6, pad_factor=1
+    model, truth = lf.evaluation.optimum_screens(
+        "single-14-boiling", n=N, n_frames=N_TRAIN + N_TEST, seed=SEED
     )
-    truth = lf.atmosphere.simulate_boiling(
-        "single-14-boiling",
-        n_frames=N_TRAIN + N_TEST,
-        seed=SEED,
-        n=N,
-        diameter=N / 6,
-        pad_factor=1,
-        dtype=np.float64,
-    )
-    square = np.ones((N, N), dtype=bool)
-    truth = lf.Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
     body = [row(level, truth, model) for level in NOISE_LEVELS]
     header = ["noise (nm)", "optimum (nm)"] + [label for label, _, _ in FILTERS]
     stamp = (

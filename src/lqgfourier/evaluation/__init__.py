@@ -18,7 +18,7 @@ from .contrast import (
 )
 from .noise import add_wfs_noise, noise_sigma, signal_rms
 from .open_loop import ReplayResult, ReplaySummary, replay, score
-from .optimum import ModeOptimum, exact_optimum, local_filter_optimum
+from .optimum import ModeOptimum, exact_optimum, local_filter_optimum, optimum_screens
 
 __all__ = [
     "ContrastCurve",
@@ -37,6 +37,7 @@ __all__ = [
     "local_filter_optimum",
     "mode_prediction_bound",
     "noise_sigma",
+    "optimum_screens",
     "prediction_bound",
     "replay",
     "replay_closed_loop",

@@ -17,11 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..atmosphere.boiling import BoilingModel
+from ..atmosphere.boiling import BoilingModel, boiling_model, simulate_boiling
+from ..core.data import Screens
 from ..core.validation import check_int, check_positive
 from ..kalman.gains import steady_state_gains
 
-__all__ = ["ModeOptimum", "exact_optimum", "local_filter_optimum"]
+__all__ = ["ModeOptimum", "exact_optimum", "local_filter_optimum", "optimum_screens"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +154,46 @@ def exact_optimum(model: BoilingModel, *, noise_nm: float = 0.0, lag: int = 2) -
         noise_nm=noise_nm,
         lag=lag,
     )
+
+
+def optimum_screens(
+    name: str, *, n: int, n_frames: int, seed: int = 0
+) -> tuple[BoilingModel, Screens]:
+    """Periodic boiling screens on the whole ``n x n`` square (the study's 1/6 m pixels)
+    and their model: the setting in which :func:`exact_optimum` and
+    :func:`local_filter_optimum` hold.
+
+    Parameters
+    ----------
+    name : str
+        A boiling preset of :func:`lqgfourier.atmosphere.boiling_model`.
+    n : int
+        Grid side, pixels.
+    n_frames : int
+        Frames to simulate.
+    seed : int, optional
+        Seed of the screens (default 0).
+
+    Returns
+    -------
+    model : BoilingModel
+    screens : lqgfourier.Screens
+        float64 phase, nm, with the full square as pupil.
+
+    Examples
+    --------
+    >>> import lqgfourier as lf
+    >>> model, truth = lf.evaluation.optimum_screens("single-14-boiling", n=8, n_frames=20)
+    >>> truth.phase.shape, bool(truth.pupil.all()), model.periodic
+    ((20, 8, 8), True, True)
+    """
+    diameter = n / 6.0
+    model = boiling_model(name, seed=seed, n=n, diameter=diameter, pad_factor=1)
+    truth = simulate_boiling(
+        name, n_frames=n_frames, seed=seed, n=n, diameter=diameter, pad_factor=1, dtype=np.float64
+    )
+    square = np.ones((n, n), dtype=bool)
+    return model, Screens(truth.phase, dt=truth.dt, diameter=truth.diameter, pupil=square)
 
 
 def _covariance(model: BoilingModel, n_lags: int) -> np.ndarray:
