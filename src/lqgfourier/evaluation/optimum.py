@@ -78,6 +78,21 @@ class ModeOptimum:
         return self.rms_nm / self.integrator_rms_nm
 
 
+def _checked(model: BoilingModel, noise_nm: float, lag: int) -> tuple[float, int]:
+    """The checks both optima share: a periodic boiling model, noise >= 0, lag >= 1."""
+    if not isinstance(model, BoilingModel) or not model.periodic:
+        raise ValueError(
+            "model must be a periodic BoilingModel: lf.atmosphere.boiling_model(..., "
+            "pad_factor=1), whose modes are the screens' own"
+        )
+    if np.any(np.abs(model.alpha) >= 1):
+        raise ValueError(
+            "every layer must boil (|alpha| < 1): frozen flow has no stationary optimum "
+            "here (its noiseless optimum is zero); give the layers a finite tau_s"
+        )
+    return check_positive(noise_nm, "noise_nm", allow_zero=True), check_int(lag, "lag", minimum=1)
+
+
 def exact_optimum(model: BoilingModel, *, noise_nm: float = 0.0, lag: int = 2) -> ModeOptimum:
     """The ``lag``-step error of the steady-state Kalman filter of the true model and noise.
 
@@ -116,23 +131,12 @@ def exact_optimum(model: BoilingModel, *, noise_nm: float = 0.0, lag: int = 2) -
     >>> bool(quiet.rms_nm < noisy.rms_nm < noisy.integrator_rms_nm)
     True
     """
-    if not isinstance(model, BoilingModel) or not model.periodic:
-        raise ValueError(
-            "model must be a periodic BoilingModel: lf.atmosphere.boiling_model(..., "
-            "pad_factor=1), whose modes are the screens' own"
-        )
-    noise_nm = check_positive(noise_nm, "noise_nm", allow_zero=True)
-    lag = check_int(lag, "lag", minimum=1)
+    noise_nm, lag = _checked(model, noise_nm, lag)
     n = model.grid_n
     n_layers = model.alpha.shape[0]
     rho = model.alpha.reshape(n_layers, -1).T  # (modes, layers)
     sigma2 = model.sigma2.reshape(n_layers, -1).T
     variance = model.variance.reshape(n_layers, -1).T
-    if np.any(np.abs(rho) >= 1):
-        raise ValueError(
-            "every layer must boil (|alpha| < 1): frozen flow has no stationary optimum "
-            "here (its noiseless optimum is zero); give the layers a finite tau_s"
-        )
     noise_var = float(n * n * noise_nm**2)
     live = sigma2.sum(axis=1) > 0  # piston and the Nyquist modes are identically zero
     error = np.zeros(n * n)
@@ -255,7 +259,7 @@ def local_filter_optimum(
     >>> bool(small > best)
     True
     """
-    exact_optimum(model, noise_nm=noise_nm, lag=lag)  # the same checks
+    noise_nm, lag = _checked(model, noise_nm, lag)
     radius = check_int(radius, "radius", minimum=0)
     n_history = check_int(n_history, "n_history", minimum=1)
     n = model.grid_n
